@@ -1,0 +1,170 @@
+"""The jump plan: what the planner produces and the executor, simulator and
+analysis consume. Mirrors ``terrain_msgs/msg/JumpPlan`` field by field (the
+planner node converts one into the other), and reads/writes plan JSON files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from terrain_jump.errors import PlanFileError
+
+PLAN_FILE_FORMAT = "terrain_jump.plan/1"
+
+# Per-node arrays, all the same length as `time`.
+NODE_ARRAYS: tuple[str, ...] = (
+    "time",
+    "z_d",
+    "zdot_d",
+    "z_m",
+    "z_r",
+    "z_f",
+    "zdot_m",
+    "zdot_r",
+    "zdot_f",
+    "motor_force",
+    "ground_force",
+)
+
+
+@dataclass
+class Plan:
+    """An open-loop jump plan (SI units; times from the start of motion).
+
+    Positions are relative to the rest state on the plan's terrain: z_m and z_r
+    are 0 at rest; z_f is the foot height relative to the undisturbed ground
+    surface (negative when sunk into grains).
+    """
+
+    id: str
+    terrain: str
+    target_apex_height_m: float
+    predicted_apex_height_m: float
+    time: list[float]
+    z_d: list[float]
+    zdot_d: list[float]
+    phase_names: list[str]
+    phase_start_index: list[int]
+    liftoff_time_s: float
+    apex_time_s: float
+    z_m: list[float] = field(default_factory=list)
+    z_r: list[float] = field(default_factory=list)
+    z_f: list[float] = field(default_factory=list)
+    zdot_m: list[float] = field(default_factory=list)
+    zdot_r: list[float] = field(default_factory=list)
+    zdot_f: list[float] = field(default_factory=list)
+    motor_force: list[float] = field(default_factory=list)
+    ground_force: list[float] = field(default_factory=list)
+    solver_status: str = ""
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    constraint_violation: float = 0.0
+    objective: float = 0.0
+    warm_start_from: str = ""
+    stamp_unix_s: float = 0.0
+    parameters_yaml: str = ""
+
+    def validate(self) -> None:
+        """Raise PlanFileError unless the command samples are executable."""
+        n = len(self.time)
+        if n < 2:
+            raise PlanFileError(f"plan {self.id!r}: needs at least 2 samples, has {n}")
+        for name in NODE_ARRAYS:
+            values = getattr(self, name)
+            if name in ("time", "z_d", "zdot_d") or values:
+                if len(values) != n:
+                    raise PlanFileError(
+                        f"plan {self.id!r}: '{name}' has {len(values)} samples, "
+                        f"'time' has {n}"
+                    )
+                if not all(math.isfinite(v) for v in values):
+                    raise PlanFileError(f"plan {self.id!r}: '{name}' has a NaN or infinite value")
+        t = np.asarray(self.time)
+        if np.any(np.diff(t) <= 0.0):
+            k = int(np.argmax(np.diff(t) <= 0.0))
+            raise PlanFileError(
+                f"plan {self.id!r}: times must be strictly increasing, but time[{k + 1}] = "
+                f"{t[k + 1]!r} s follows time[{k}] = {t[k]!r} s"
+            )
+        if len(self.phase_names) != len(self.phase_start_index):
+            raise PlanFileError(
+                f"plan {self.id!r}: {len(self.phase_names)} phase names but "
+                f"{len(self.phase_start_index)} phase start indices"
+            )
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the start of motion to the end of the plan."""
+        return float(self.time[-1] - self.time[0])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON dictionary (with a format tag)."""
+        return {"format": PLAN_FILE_FORMAT, **asdict(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> Plan:
+        """Build and validate a plan from :meth:`to_dict` output."""
+        if not isinstance(data, dict):
+            raise PlanFileError(f"{source}: a plan must be a JSON object")
+        fmt = data.get("format")
+        if fmt != PLAN_FILE_FORMAT:
+            raise PlanFileError(
+                f"{source}: 'format' is {fmt!r}, expected {PLAN_FILE_FORMAT!r}"
+            )
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known - {"format"})
+        if unknown:
+            raise PlanFileError(f"{source}: unknown keys {unknown}")
+        try:
+            plan = cls(**{k: v for k, v in data.items() if k in known})
+        except TypeError as exc:
+            raise PlanFileError(f"{source}: {exc}") from None
+        for name in NODE_ARRAYS:
+            values = getattr(plan, name)
+            if not isinstance(values, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
+            ):
+                raise PlanFileError(f"{source}: '{name}' must be a list of numbers")
+        try:
+            plan.validate()
+        except PlanFileError as exc:
+            raise PlanFileError(f"{source}: {exc}") from None
+        return plan
+
+
+def save_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
+    """Write a plan as JSON atomically (no half-written file on error)."""
+    plan.validate()
+    target = Path(path)
+    text = json.dumps(plan.to_dict(), indent=1)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
+
+
+def load_plan(path: str | os.PathLike[str]) -> Plan:
+    """Read and validate a plan JSON file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise PlanFileError(f"{p}: cannot read plan file: {exc.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PlanFileError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    return Plan.from_dict(data, source=str(p))
