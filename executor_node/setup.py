@@ -1,0 +1,33 @@
+"""ament_python package executor_node (built by colcon from ros2_ws)."""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = "executor_node"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=[PACKAGE],
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        # params/*.yaml here are symlinks to the repository's params/.
+        (f"share/{PACKAGE}/params", glob("params/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="terrain_jump maintainers",
+    maintainer_email="lab@example.org",
+    description="ROS 2 node serving the /execute_jump action: streams a plan's z_d(t) through a hardware plugin and publishes /actuator_state. Skeleton: the node arrives with the execution issue.",
+    license="Apache-2.0",
+    entry_points={
+        # Add the node's executable here ("executor_node = executor_node.executor_node:main"), its
+        # params file to params/ (+ a symlink in executor_node/params/), and its NodeSpec
+        # to terrain_jump/terrain_jump/launch_profiles.py and planner_node's
+        # launch/suite.launch.py.
+        "console_scripts": [],
+    },
+)

@@ -1,0 +1,24 @@
+# Parameters of the planner node (planner_node/planner_node/planner_node.py).
+# ROS 2 parameter file: `ros2 run planner_node planner_node --ros-args
+# --params-file params/planner_node.yaml`; `terrain-jump launch` passes it.
+# Every value here is checked by the node at start-up (types and ranges): a
+# bad value stops the node with a message naming the parameter.
+planner_node:
+  ros__parameters:
+    # Directory holding robot.yaml and terrains/*.yaml. "" = this
+    # repository's params/ (terrain_jump.params.default_params_dir()). Read-only.
+    params_dir: ""
+    # Terrain profile used when a request leaves `terrain` empty
+    # (a file name in <params_dir>/terrains/ without .yaml).
+    default_terrain: poppy_seeds
+    # [-] collocation nodes per phase when a request leaves nodes_per_phase 0
+    # (the paper uses 31). Range 5..201.
+    default_nodes_per_phase: 31
+    # [s] IPOPT wall-clock limit per solve when a request leaves time_limit 0.
+    # Range 0.01..60.
+    default_time_limit_s: 2.0
+    # Solution cache for warm starts. "" = ~/.cache/terrain_jump. Read-only.
+    cache_dir: ""
+    # true: fill the solution cache in a background thread at start-up (a few
+    # minutes; requests pre-empt it and are served first). Read-only.
+    prefill_cache: false

@@ -1,0 +1,1 @@
+../../params/planner_node.yaml

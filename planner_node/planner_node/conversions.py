@@ -1,0 +1,119 @@
+"""Pure conversions between the core's types and terrain_msgs messages.
+
+``terrain_jump.plan.Plan`` mirrors ``terrain_msgs/msg/JumpPlan`` field by
+field; the table below is the whole mapping (core name, message name), and a
+test checks that it covers every field of both, so adding a field to one and
+not the other fails loudly.
+"""
+
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from terrain_msgs.msg import JumpPlan
+from terrain_msgs.srv import PlanJump
+
+from terrain_jump.plan import Plan
+
+#: Plan field -> JumpPlan field, for every field but the stamp (converted
+#: between Plan.stamp_unix_s [s since the epoch] and JumpPlan.stamp).
+SCALAR_FIELDS: tuple[tuple[str, str], ...] = (
+    ("id", "id"),
+    ("terrain", "terrain"),
+    ("target_apex_height_m", "target_apex_height"),
+    ("predicted_apex_height_m", "predicted_apex_height"),
+    ("liftoff_time_s", "liftoff_time"),
+    ("apex_time_s", "apex_time"),
+    ("solver_status", "solver_status"),
+    ("iterations", "iterations"),
+    ("solve_time_s", "solve_time"),
+    ("constraint_violation", "constraint_violation"),
+    ("objective", "objective"),
+    ("warm_start_from", "warm_start_from"),
+    ("parameters_yaml", "parameters_yaml"),
+)
+
+#: Sequence fields with the same name in both.
+FLOAT_ARRAY_FIELDS: tuple[str, ...] = (
+    "time",
+    "z_d",
+    "zdot_d",
+    "z_m",
+    "z_r",
+    "z_f",
+    "zdot_m",
+    "zdot_r",
+    "zdot_f",
+    "motor_force",
+    "ground_force",
+)
+INT_ARRAY_FIELDS: tuple[str, ...] = ("phase_start_index",)
+STRING_ARRAY_FIELDS: tuple[str, ...] = ("phase_names",)
+
+STAMP_FIELD = ("stamp_unix_s", "stamp")
+
+
+def unix_to_time(seconds: float) -> Time:
+    """Seconds since the epoch -> builtin_interfaces/Time (0 stays 0)."""
+    if not math.isfinite(seconds) or seconds < 0.0:
+        raise ValueError(f"stamp must be a finite time >= 0 s, got {seconds!r}")
+    total_ns = round(seconds * 1e9)
+    sec, nanosec = divmod(total_ns, 1_000_000_000)
+    return Time(sec=int(sec), nanosec=int(nanosec))
+
+
+def time_to_unix(stamp: Time) -> float:
+    """builtin_interfaces/Time -> seconds since the epoch."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def plan_to_msg(plan: Plan) -> JumpPlan:
+    """A core Plan as a JumpPlan message."""
+    msg = JumpPlan()
+    for core, ros in SCALAR_FIELDS:
+        value = getattr(plan, core)
+        if ros == "iterations":
+            value = int(value)
+        elif isinstance(getattr(msg, ros), float):
+            value = float(value)
+        setattr(msg, ros, value)
+    for name in FLOAT_ARRAY_FIELDS:
+        setattr(msg, name, [float(v) for v in getattr(plan, name)])
+    for name in INT_ARRAY_FIELDS:
+        setattr(msg, name, [int(v) for v in getattr(plan, name)])
+    for name in STRING_ARRAY_FIELDS:
+        setattr(msg, name, [str(v) for v in getattr(plan, name)])
+    msg.stamp = unix_to_time(float(plan.stamp_unix_s))
+    return msg
+
+
+def msg_to_plan(msg: JumpPlan, *, validate: bool = True) -> Plan:
+    """A JumpPlan message as a core Plan (validated unless told otherwise).
+
+    Raises terrain_jump.errors.PlanFileError when ``validate`` and the samples
+    are not executable (too few, mismatched lengths, NaN, times not increasing).
+    """
+    kwargs: dict[str, object] = {}
+    for core, ros in SCALAR_FIELDS:
+        kwargs[core] = getattr(msg, ros)
+    for name in FLOAT_ARRAY_FIELDS:
+        kwargs[name] = [float(v) for v in getattr(msg, name)]
+    for name in INT_ARRAY_FIELDS:
+        kwargs[name] = [int(v) for v in getattr(msg, name)]
+    for name in STRING_ARRAY_FIELDS:
+        kwargs[name] = [str(v) for v in getattr(msg, name)]
+    kwargs[STAMP_FIELD[0]] = time_to_unix(msg.stamp)
+    plan = Plan(**kwargs)  # type: ignore[arg-type]
+    if validate:
+        plan.validate()
+    return plan
+
+
+def plan_response(success: bool, message: str, plan: Plan | None) -> PlanJump.Response:
+    """A PlanJump response (an empty JumpPlan when there is no plan)."""
+    response = PlanJump.Response()
+    response.success = bool(success)
+    response.message = str(message)
+    response.plan = plan_to_msg(plan) if plan is not None else JumpPlan()
+    return response

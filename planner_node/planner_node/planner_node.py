@@ -1,0 +1,426 @@
+"""The planner node: serves /plan_jump and latches the latest plan on /jump_plan.
+
+Thin rclpy glue around ``terrain_jump.planning_service.PlanningService`` (the
+core planner; no physics or optimisation here).
+
+Threading: the /plan_jump callback runs in a ReentrantCallbackGroup on a
+MultiThreadedExecutor, so a solve (up to its time limit, seconds) never blocks
+the node's parameter services or anything else it serves. The core planner
+solves one problem at a time: a request that arrives while another is being
+solved is answered at once with ``success: false`` and a message starting
+with ``busy:`` (call again when the first one has been answered). The cache
+prefill (parameter ``prefill_cache``) yields to requests: a request waits for
+the prefill's current solve to end, is served, and the prefill then resumes.
+
+Parameters (all declared with ranges; see params/planner_node.yaml):
+``params_dir``, ``default_terrain``, ``default_nodes_per_phase``,
+``default_time_limit_s``, ``cache_dir``, ``prefill_cache``. The three
+``default_*`` may be changed at run time (``ros2 param set``); the others are
+read-only.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import rclpy.logging
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from terrain_msgs.msg import JumpPlan
+from terrain_msgs.srv import PlanJump
+
+from planner_node import conversions
+from planner_node.qos import qos_profile
+from terrain_jump import topics
+
+NODE_NAME = "planner_node"
+
+#: How long a request waits for the cache prefill to finish its current solve.
+PREFILL_YIELD_TIMEOUT_S = 30.0
+
+
+class StartupError(RuntimeError):
+    """The node cannot start; the message says why and what to do."""
+
+
+@dataclass
+class _Job:
+    description: str
+    started: float  # time.monotonic()
+
+
+def _descriptor(
+    description: str,
+    type_: int,
+    *,
+    read_only: bool = False,
+    float_range: tuple[float, float] | None = None,
+    int_range: tuple[int, int] | None = None,
+) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=description, type=type_, read_only=read_only)
+    if float_range is not None:
+        d.floating_point_range = [
+            FloatingPointRange(from_value=float_range[0], to_value=float_range[1], step=0.0)
+        ]
+    if int_range is not None:
+        d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
+    return d
+
+
+# name -> (default, descriptor). Ranges are enforced by rclpy on the YAML too.
+PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    "params_dir": (
+        "",
+        _descriptor(
+            "Directory with robot.yaml and terrains/*.yaml; empty: the repository's "
+            "params/ (terrain_jump.params.default_params_dir()).",
+            ParameterType.PARAMETER_STRING,
+            read_only=True,
+        ),
+    ),
+    "default_terrain": (
+        "poppy_seeds",
+        _descriptor(
+            "Terrain profile (file name in <params_dir>/terrains/ without .yaml) used "
+            "when a request leaves `terrain` empty.",
+            ParameterType.PARAMETER_STRING,
+        ),
+    ),
+    "default_nodes_per_phase": (
+        31,
+        _descriptor(
+            "[-] Collocation nodes per phase when a request leaves nodes_per_phase 0 "
+            "(the paper uses 31).",
+            ParameterType.PARAMETER_INTEGER,
+            int_range=(5, 201),
+        ),
+    ),
+    "default_time_limit_s": (
+        2.0,
+        _descriptor(
+            "[s] IPOPT wall-clock limit per solve when a request leaves time_limit 0.",
+            ParameterType.PARAMETER_DOUBLE,
+            float_range=(0.01, 60.0),
+        ),
+    ),
+    "cache_dir": (
+        "",
+        _descriptor(
+            "Solution cache directory (warm starts); empty: ~/.cache/terrain_jump.",
+            ParameterType.PARAMETER_STRING,
+            read_only=True,
+        ),
+    ),
+    "prefill_cache": (
+        False,
+        _descriptor(
+            "true: fill the solution cache in a background thread at start-up; "
+            "requests pre-empt it.",
+            ParameterType.PARAMETER_BOOL,
+            read_only=True,
+        ),
+    ),
+}
+
+
+def _params_files_from_argv(argv: list[str]) -> list[str]:
+    """The --params-file arguments among the ROS arguments (for messages)."""
+    files = []
+    for i, arg in enumerate(argv[:-1]):
+        if arg == "--params-file":
+            files.append(argv[i + 1])
+    return files
+
+
+class PlannerNode(Node):
+    """ROS face of the core PlanningService. Raises StartupError if it cannot run."""
+
+    def __init__(self, *, node_name: str = NODE_NAME, argv: list[str] | None = None) -> None:
+        super().__init__(node_name)
+        self._argv = list(sys.argv if argv is None else argv)
+        self._declare_parameters()
+
+        self._state_lock = threading.Lock()  # guards _active and _last_progress
+        self._solver_lock = threading.Lock()  # held while the core planner works
+        self._active: _Job | None = None
+        self._last_progress = ""
+        self._request_waiting = threading.Event()
+        self._stopping = threading.Event()
+        self._prefill_thread: threading.Thread | None = None
+
+        self._service = self._make_planning_service()
+        self._check_default_terrain()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._publisher = self.create_publisher(
+            JumpPlan, topics.JUMP_PLAN_TOPIC, qos_profile(topics.JUMP_PLAN_QOS)
+        )
+        self._srv = self.create_service(
+            PlanJump,
+            topics.PLAN_JUMP_SERVICE,
+            self._on_plan_jump,
+            callback_group=ReentrantCallbackGroup(),
+        )
+        if self.get_parameter("prefill_cache").value:
+            self._prefill_thread = threading.Thread(
+                target=self._prefill_loop, name="prefill_cache", daemon=True
+            )
+            self._prefill_thread.start()
+        self.get_logger().info(
+            f"ready: serving {topics.PLAN_JUMP_SERVICE}, latching plans on "
+            f"{topics.JUMP_PLAN_TOPIC}; parameters from {self._params_dir}, default terrain "
+            f"{self.get_parameter('default_terrain').value!r}, terrains: "
+            f"{', '.join(self._service.known_terrains())}"
+        )
+
+    # -- start-up ------------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        # rclpy ignores keys of the params file that no one declares: a typo
+        # would silently fall back to the default. Refuse them instead.
+        overrides = getattr(self, "_parameter_overrides", {}) or {}
+        unknown = sorted(n for n in overrides if not self.has_parameter(n))
+        if unknown:
+            files = _params_files_from_argv(self._argv)
+            where = f" in {', '.join(files)}" if files else ""
+            raise StartupError(
+                f"unknown parameter(s) {', '.join(unknown)}{where} for node "
+                f"{self.get_name()!r}; it knows: {', '.join(PARAMETERS)}"
+            )
+
+    def _make_planning_service(self) -> Any:
+        try:
+            from terrain_jump.params import default_params_dir
+            from terrain_jump.planning_service import PlanningService
+        except ImportError as exc:
+            raise StartupError(
+                f"cannot import the core planner ({exc}); the node needs the terrain_jump "
+                f"package with terrain_jump.planning_service and terrain_jump.params, "
+                f"installed in the Python that runs this node ({sys.executable})"
+            ) from exc
+
+        params_dir_text = str(self.get_parameter("params_dir").value).strip()
+        params_dir = Path(params_dir_text).expanduser() if params_dir_text else default_params_dir()
+        if not params_dir.is_dir():
+            raise StartupError(f"params_dir {str(params_dir)!r} is not a directory")
+        cache_text = str(self.get_parameter("cache_dir").value).strip()
+        cache_dir = Path(cache_text).expanduser() if cache_text else None
+        self._params_dir = params_dir
+        try:
+            return PlanningService(
+                params_dir=params_dir,
+                default_terrain=str(self.get_parameter("default_terrain").value),
+                default_nodes_per_phase=int(self.get_parameter("default_nodes_per_phase").value),
+                default_time_limit_s=float(self.get_parameter("default_time_limit_s").value),
+                cache_dir=cache_dir,
+            )
+        except Exception as exc:  # the core names the file and key
+            raise StartupError(
+                f"cannot set up the planner from {params_dir}: {type(exc).__name__}: {exc}"
+            ) from exc
+
+    def _check_default_terrain(self) -> None:
+        terrain = str(self.get_parameter("default_terrain").value)
+        reason = self._terrain_problem(terrain)
+        if reason:
+            raise StartupError(f"parameter default_terrain: {reason}")
+
+    def _terrain_problem(self, terrain: str) -> str:
+        known = self._service.known_terrains()
+        if terrain in known:
+            return ""
+        return (
+            f"{terrain!r} is not a terrain profile in {self._params_dir / 'terrains'} "
+            f"(known: {', '.join(known) or 'none'})"
+        )
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        for p in params:
+            if p.name == "default_terrain":
+                reason = self._terrain_problem(str(p.value))
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    # -- /plan_jump ----------------------------------------------------------
+    def _make_request(self, request: PlanJump.Request) -> Any:
+        from terrain_jump.planning_service import PlanRequest
+
+        terrain = request.terrain.strip() or str(self.get_parameter("default_terrain").value)
+        nodes = int(request.nodes_per_phase) or int(
+            self.get_parameter("default_nodes_per_phase").value
+        )
+        time_limit = float(request.time_limit) or float(
+            self.get_parameter("default_time_limit_s").value
+        )
+        return PlanRequest(
+            target_apex_height_m=float(request.target_apex_height),
+            terrain=terrain,
+            nodes_per_phase=nodes,
+            cold_start=bool(request.cold_start),
+            time_limit_s=time_limit,
+        )
+
+    def _busy_message(self, job: _Job) -> str:
+        age = time.monotonic() - job.started
+        return (
+            f"busy: already planning {job.description} (for {age:.1f} s); the planner "
+            f"solves one request at a time, call again when that one has been answered"
+        )
+
+    def _on_plan_jump(
+        self, request: PlanJump.Request, response: PlanJump.Response
+    ) -> PlanJump.Response:
+        description = (
+            f"apex {request.target_apex_height:.4g} m on "
+            f"{request.terrain.strip() or 'the default terrain'}"
+        )
+        with self._state_lock:
+            if self._active is not None:
+                message = self._busy_message(self._active)
+                self.get_logger().warning(f"plan_jump {description}: {message}")
+                return conversions.plan_response(False, message, None)
+            self._active = _Job(description, time.monotonic())
+        try:
+            return self._plan(request, description)
+        except Exception as exc:  # never let a request take the node down
+            self.get_logger().error(
+                f"plan_jump {description}: internal error:\n{traceback.format_exc()}"
+            )
+            return conversions.plan_response(
+                False,
+                f"internal error in the planner node: {type(exc).__name__}: {exc} "
+                f"(traceback in the node's log)",
+                None,
+            )
+        finally:
+            with self._state_lock:
+                self._active = None
+
+    def _plan(self, request: PlanJump.Request, description: str) -> PlanJump.Response:
+        plan_request = self._make_request(request)
+        self._request_waiting.set()
+        try:
+            if not self._solver_lock.acquire(timeout=PREFILL_YIELD_TIMEOUT_S):
+                message = (
+                    f"busy: the solution-cache prefill did not yield within "
+                    f"{PREFILL_YIELD_TIMEOUT_S:.0f} s ({self._last_progress or 'no progress yet'})"
+                )
+                self.get_logger().warning(f"plan_jump {description}: {message}")
+                return conversions.plan_response(False, message, None)
+            try:
+                result = self._service.plan(plan_request)
+            finally:
+                self._solver_lock.release()
+        finally:
+            self._request_waiting.clear()
+
+        if not result.success or result.plan is None:
+            self.get_logger().warning(f"plan_jump {description}: refused: {result.message}")
+            return conversions.plan_response(False, result.message, None)
+        plan = result.plan
+        if not plan.stamp_unix_s:
+            plan.stamp_unix_s = time.time()
+        response = conversions.plan_response(True, result.message, plan)
+        self._publisher.publish(response.plan)
+        self.get_logger().info(
+            f"plan_jump {description}: {result.message} [plan {plan.id}, "
+            f"predicted apex {plan.predicted_apex_height_m:.4f} m, {plan.iterations} iterations, "
+            f"{plan.solve_time_s:.2f} s]"
+        )
+        return response
+
+    # -- cache prefill -------------------------------------------------------
+    def _prefill_progress(self, text: str) -> None:
+        with self._state_lock:
+            self._last_progress = text
+        self.get_logger().info(f"prefill: {text}")
+
+    def _prefill_loop(self) -> None:
+        log = self.get_logger()
+        log.info("prefill: filling the solution cache in the background")
+        while not self._stopping.is_set():
+            yielded = False
+
+            def should_stop() -> bool:
+                nonlocal yielded
+                if self._stopping.is_set() or self._request_waiting.is_set():
+                    yielded = True
+                return yielded
+
+            with self._solver_lock:
+                try:
+                    self._service.prefill_cache(
+                        progress=self._prefill_progress, should_stop=should_stop
+                    )
+                except Exception:
+                    log.error(f"prefill: failed, stopped:\n{traceback.format_exc()}")
+                    return
+            if not yielded:
+                log.info("prefill: done")
+                return
+            # A request is being served: resume once it has been answered.
+            while self._request_waiting.is_set() and not self._stopping.is_set():
+                time.sleep(0.05)
+            if not self._stopping.is_set():
+                log.info("prefill: resuming after a request")
+
+    def stop(self) -> None:
+        """Stop background work (the prefill) before the node is destroyed."""
+        self._stopping.set()
+        if self._prefill_thread is not None:
+            self._prefill_thread.join(timeout=10.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point ``planner_node``; returns the exit code."""
+    rclpy.init(args=args)
+    logger = rclpy.logging.get_logger(NODE_NAME)
+    node: PlannerNode | None = None
+    executor = MultiThreadedExecutor(num_threads=4)
+    code = 0
+    try:
+        node = PlannerNode(argv=list(sys.argv if args is None else args))
+        executor.add_node(node)
+        executor.spin()
+    except StartupError as exc:
+        logger.fatal(f"cannot start: {exc}")
+        code = 1
+    except ParameterException as exc:
+        files = _params_files_from_argv(list(sys.argv if args is None else args))
+        where = f" (parameter files: {', '.join(files)})" if files else ""
+        logger.fatal(f"cannot start: bad parameter: {exc}{where}")
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.stop()
+        executor.shutdown(timeout_sec=5.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if code == 0:
+        logger.info("stopped")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

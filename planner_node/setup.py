@@ -1,0 +1,32 @@
+"""ament_python package planner_node (built by colcon from ros2_ws)."""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = "planner_node"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=[PACKAGE],
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        # params/*.yaml here are symlinks to the repository's params/ (the one
+        # canonical copy); setuptools installs the files they point to.
+        (f"share/{PACKAGE}/params", glob("params/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="terrain_jump maintainers",
+    maintainer_email="lab@example.org",
+    description="ROS 2 node serving /plan_jump and latching /jump_plan",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            f"planner_node = {PACKAGE}.planner_node:main",
+        ],
+    },
+)
