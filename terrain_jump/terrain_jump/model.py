@@ -164,8 +164,13 @@ def granular_static_force(robot: RobotParams, am: AddedMassParams, depth: Expr) 
 def granular_drag_force(
     robot: RobotParams, am: AddedMassParams, depth: Expr, depth_rate: Expr
 ) -> Expr:
-    """Inertial drag of eq 11: b mdot_g ddot (upward while penetrating, ddot >= 0)."""
-    return am.drag_factor * added_mass_rate(robot, am, depth, depth_rate) * depth_rate
+    """Inertial drag of eq 11: b mdot_g ddot (upward while penetrating, ddot >= 0).
+
+    Written b mdot_g |ddot|: equal to eq 11 wherever the model is valid
+    (ddot >= 0), and opposing the motion if an integrator step overshoots the
+    foot-stop event, instead of accelerating an upward-moving foot.
+    """
+    return am.drag_factor * added_mass_rate(robot, am, depth, depth_rate) * ca.fabs(depth_rate)
 
 
 def static_sink_depth(params: ModelParams) -> float:
