@@ -1,0 +1,403 @@
+"""The planner node: Plan <-> JumpPlan conversion, QoS, start-up checks, and
+the real /plan_jump service and latched /jump_plan topic over localhost DDS.
+
+The service tests start the whole sim suite with `.venv/bin/terrain-jump
+launch` (nothing sourced) and talk to it from this process with rclpy on an
+isolated Context and this run's ROS_DOMAIN_ID.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from terrain_jump import topics
+from terrain_jump.errors import PlanFileError
+from terrain_jump.plan import Plan
+
+rclpy = pytest.importorskip("rclpy")
+terrain_msgs = pytest.importorskip("terrain_msgs.msg")
+
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from terrain_msgs.msg import JumpPlan  # noqa: E402
+from terrain_msgs.srv import PlanJump  # noqa: E402
+
+from planner_node import conversions  # noqa: E402
+from planner_node.qos import qos_profile  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
+HAVE_PLANNER = importlib.util.find_spec("terrain_jump.planning_service") is not None
+needs_planner = pytest.mark.skipif(
+    not HAVE_PLANNER, reason="waiting for the core planner (terrain_jump.planning_service)"
+)
+
+
+def domain_id() -> int:
+    return int(os.environ.get("ROS_DOMAIN_ID") or 100 + os.getpid() % 100)
+
+
+def bare_env() -> dict[str, str]:
+    keep = ("HOME", "LANG", "LC_ALL", "TERM", "USER", "TMPDIR")
+    env = {k: os.environ[k] for k in keep if k in os.environ}
+    env["PATH"] = "/usr/local/bin:/usr/bin:/bin"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain_id())
+    return env
+
+
+def sample_plan(n: int = 7) -> Plan:
+    t = [0.01 * k for k in range(n)]
+    return Plan(
+        id="poppy_seeds-0.060-31-abc123",
+        terrain="poppy_seeds",
+        target_apex_height_m=0.06,
+        predicted_apex_height_m=0.0601,
+        time=t,
+        z_d=[0.001 * k for k in range(n)],
+        zdot_d=[0.1] * n,
+        phase_names=["hold", "penetration", "flight"],
+        phase_start_index=[0, 2, 5],
+        liftoff_time_s=0.05,
+        apex_time_s=0.06,
+        z_m=[0.002 * k for k in range(n)],
+        z_r=[0.003 * k for k in range(n)],
+        z_f=[-0.001 * k for k in range(n)],
+        zdot_m=[0.2] * n,
+        zdot_r=[0.3] * n,
+        zdot_f=[-0.1] * n,
+        motor_force=[40.0 - k for k in range(n)],
+        ground_force=[5.0 + k for k in range(n)],
+        solver_status="Solve_Succeeded",
+        iterations=42,
+        solve_time_s=0.75,
+        constraint_violation=1e-9,
+        objective=1.39,
+        warm_start_from="poppy_seeds-0.055-31-def456",
+        stamp_unix_s=1_765_000_000.123456789,
+        parameters_yaml="robot: {}\n",
+    )
+
+
+# --- conversions -------------------------------------------------------------
+
+
+def test_the_conversion_table_covers_every_field_of_both_types() -> None:
+    plan_fields = {f.name for f in dataclasses.fields(Plan)}
+    msg_fields = set(JumpPlan.get_fields_and_field_types())
+    arrays = (
+        conversions.FLOAT_ARRAY_FIELDS
+        + conversions.INT_ARRAY_FIELDS
+        + conversions.STRING_ARRAY_FIELDS
+    )
+    core_side = {c for c, _ in conversions.SCALAR_FIELDS} | set(arrays)
+    ros_side = {r for _, r in conversions.SCALAR_FIELDS} | set(arrays)
+    assert core_side | {conversions.STAMP_FIELD[0]} == plan_fields
+    assert ros_side | {conversions.STAMP_FIELD[1]} == msg_fields
+
+
+def test_plan_round_trips_through_a_serialized_jump_plan() -> None:
+    plan = sample_plan()
+    msg = conversions.plan_to_msg(plan)
+    assert msg.target_apex_height == 0.06 and msg.iterations == 42
+    assert list(msg.phase_start_index) == [0, 2, 5]
+    assert msg.stamp.sec == 1_765_000_000 and abs(msg.stamp.nanosec - 123_456_789) <= 1000
+    wire = serialize_message(msg)
+    back = conversions.msg_to_plan(deserialize_message(wire, JumpPlan))
+    for f in dataclasses.fields(Plan):
+        a, b = getattr(plan, f.name), getattr(back, f.name)
+        if f.name == "stamp_unix_s":
+            assert math.isclose(a, b, abs_tol=1e-6)
+        else:
+            assert a == b, f.name
+
+
+def test_a_broken_message_is_refused_unless_validation_is_off() -> None:
+    msg = conversions.plan_to_msg(sample_plan())
+    msg.z_d = [0.0]  # one sample, time has seven
+    with pytest.raises(PlanFileError, match="'z_d' has 1 samples"):
+        conversions.msg_to_plan(msg)
+    assert conversions.msg_to_plan(msg, validate=False).z_d == [0.0]
+
+
+def test_stamp_conversion_edges() -> None:
+    assert conversions.unix_to_time(0.0).sec == 0
+    t = conversions.unix_to_time(2.9999999999)
+    assert (t.sec, t.nanosec) == (3, 0)
+    with pytest.raises(ValueError):
+        conversions.unix_to_time(float("nan"))
+
+
+def test_failure_response_carries_an_empty_plan() -> None:
+    r = conversions.plan_response(False, "target above the reachable 0.08 m", None)
+    assert not r.success and r.message.startswith("target above")
+    assert len(r.plan.time) == 0 and r.plan.id == ""
+
+
+def test_latched_plan_qos_is_reliable_transient_local_keep_last_1() -> None:
+    q = qos_profile(topics.JUMP_PLAN_QOS)
+    assert q.reliability == ReliabilityPolicy.RELIABLE
+    assert q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert q.history == HistoryPolicy.KEEP_LAST and q.depth == 1
+    with pytest.raises(ValueError, match="unknown QoS value 'sometimes'"):
+        qos_profile({"reliability": "sometimes"})
+    for ep in topics.ENDPOINTS:
+        if ep.qos is not None:
+            qos_profile(ep.qos)
+
+
+# --- start-up checks (real node process) -----------------------------------------
+
+
+def planner_executable() -> Path:
+    from terrain_jump import launcher, workspace
+
+    return launcher.find_executable("planner_node", "planner_node", workspace.ros_environment())
+
+
+def run_planner(tmp_path: Path, yaml_text: str) -> subprocess.CompletedProcess[str]:
+    from terrain_jump import workspace
+
+    params = tmp_path / "p.yaml"
+    params.write_text(yaml_text, encoding="utf-8")
+    env = dict(workspace.ros_environment())
+    env.update(bare_env() | {"PATH": env.get("PATH", "/usr/bin:/bin")})
+    return subprocess.run(
+        [str(planner_executable()), "--ros-args", "--params-file", str(params)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+
+
+@pytest.mark.parametrize(
+    ("params", "expected"),
+    [
+        ("default_nodes_per_phase: 1000", "default_nodes_per_phase"),
+        ("default_time_limit_s: 0.0", "default_time_limit_s"),
+        ("default_nodes_per_phase: 31.5", "default_nodes_per_phase"),
+        ("default_terain: rigid", "unknown parameter(s) default_terain in"),
+    ],
+)
+def test_planner_refuses_bad_parameters_at_start_up(
+    tmp_path: Path, params: str, expected: str
+) -> None:
+    result = run_planner(tmp_path, f"planner_node:\n  ros__parameters:\n    {params}\n")
+    out = result.stdout + result.stderr
+    assert result.returncode == 1, out
+    assert "cannot start" in out and expected in out, out
+
+
+@pytest.mark.skipif(HAVE_PLANNER, reason="the core planner is installed")
+def test_planner_without_the_core_planner_says_so(tmp_path: Path) -> None:
+    result = run_planner(tmp_path, "planner_node:\n  ros__parameters: {}\n")
+    out = result.stdout + result.stderr
+    assert result.returncode == 1
+    assert "cannot import the core planner" in out and "terrain_jump.planning_service" in out
+
+
+# --- the running suite --------------------------------------------------------------
+
+
+class Suite:
+    def __init__(self, proc: subprocess.Popen[str], logs: Path, out: Path) -> None:
+        self.proc, self.logs, self.out = proc, logs, out
+
+    def planner_log(self) -> str:
+        p = self.logs / "latest" / "planner_node.log"
+        return p.read_text(errors="replace") if p.exists() else ""
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Suite]:
+    if not HAVE_PLANNER:
+        pytest.skip("waiting for the core planner (terrain_jump.planning_service)")
+    tmp = tmp_path_factory.mktemp("suite")
+    override = tmp / "override.yaml"
+    override.write_text(
+        f"planner_node:\n  ros__parameters:\n    cache_dir: {str(tmp / 'cache')!r}\n",
+        encoding="utf-8",
+    )
+    out_path = tmp / "launch.out"
+    with out_path.open("w") as out:
+        proc = subprocess.Popen(
+            [str(TERRAIN_JUMP), "launch", "sim", "--params", str(override),
+             "--log-dir", str(tmp / "logs")],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=bare_env(),
+            text=True,
+        )
+    s = Suite(proc, tmp / "logs", out_path)
+    deadline = time.monotonic() + 60
+    while "ready:" not in s.planner_log():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError(f"planner never ready:\n{out_path.read_text()}")
+        time.sleep(0.2)
+    yield s
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+class Client:
+    """A client node on an isolated Context, spun in a background thread."""
+
+    def __init__(self) -> None:
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id())
+        self.node = rclpy.create_node("planner_test_client", context=self.ctx)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        self.plan_jump = self.node.create_client(PlanJump, topics.PLAN_JUMP_SERVICE)
+        assert self.plan_jump.wait_for_service(timeout_sec=20.0), "no /plan_jump"
+
+    def call(self, client, request, timeout_s: float = 120.0):
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            assert time.monotonic() < deadline, "no answer"
+            time.sleep(0.01)
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture(scope="module")
+def client(suite: Suite) -> Iterator[Client]:
+    c = Client()
+    yield c
+    c.close()
+
+
+def request(target: float, terrain: str = "", **fields) -> PlanJump.Request:
+    r = PlanJump.Request(target_apex_height=target, terrain=terrain)
+    for k, v in fields.items():
+        setattr(r, k, v)
+    return r
+
+
+@needs_planner
+def test_plan_jump_returns_a_valid_plan_and_latches_it(client: Client) -> None:
+    response = client.call(client.plan_jump, request(0.06, "poppy_seeds"))
+    assert response.success, response.message
+    plan = conversions.msg_to_plan(response.plan)
+    assert plan.terrain == "poppy_seeds"
+    assert math.isclose(plan.target_apex_height_m, 0.06)
+    assert abs(plan.predicted_apex_height_m - 0.06) < 0.005
+
+    # A subscriber that arrives afterwards still gets it (transient local).
+    got: list[JumpPlan] = []
+    sub = client.node.create_subscription(
+        JumpPlan, topics.JUMP_PLAN_TOPIC, got.append, qos_profile(topics.JUMP_PLAN_QOS)
+    )
+    deadline = time.monotonic() + 10
+    while not got and time.monotonic() < deadline:
+        time.sleep(0.05)
+    client.node.destroy_subscription(sub)
+    assert got and got[-1].id == response.plan.id
+
+
+@needs_planner
+@pytest.mark.parametrize(
+    ("req", "expected"),
+    [
+        (request(-0.01, "rigid"), ""),
+        (request(0.06, "moon_dust"), "moon_dust"),
+    ],
+)
+def test_bad_requests_get_a_reason_not_a_crash(client: Client, req, expected: str) -> None:
+    response = client.call(client.plan_jump, req)
+    assert not response.success
+    assert response.message and expected in response.message
+    assert len(response.plan.time) == 0
+
+
+@needs_planner
+def test_a_concurrent_request_is_busy_and_parameters_stay_responsive(client: Client) -> None:
+    from rcl_interfaces.srv import GetParameters
+
+    slow = request(0.06, "poppy_seeds", nodes_per_phase=201, cold_start=True, time_limit=30.0)
+    first = client.plan_jump.call_async(slow)
+    time.sleep(0.3)  # let it start solving
+    second = client.call(client.plan_jump, request(0.05, "rigid"), timeout_s=5.0)
+    get_params = client.node.create_client(GetParameters, "/planner_node/get_parameters")
+    assert get_params.wait_for_service(timeout_sec=5.0)
+    t0 = time.monotonic()
+    values = client.call(
+        get_params, GetParameters.Request(names=["default_terrain"]), timeout_s=5.0
+    )
+    answered_in = time.monotonic() - t0
+    still_solving = not first.done()
+    deadline = time.monotonic() + 120
+    while not first.done() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert first.done()
+    if still_solving:  # the checks below are only meaningful during the solve
+        assert not second.success and second.message.startswith("busy:"), second.message
+        assert answered_in < 1.0
+    assert values.values[0].string_value
+
+
+@needs_planner
+def test_parameters_are_checked_at_run_time(client: Client) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    set_params = client.node.create_client(SetParameters, "/planner_node/set_parameters")
+    assert set_params.wait_for_service(timeout_sec=5.0)
+
+    def set_one(name: str, value: ParameterValue):
+        r = client.call(set_params, SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+        return r.results[0]
+
+    bad = set_one(
+        "default_terrain",
+        ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="moon_dust"),
+    )
+    assert not bad.successful and "moon_dust" in bad.reason and "poppy_seeds" in bad.reason
+    out_of_range = set_one(
+        "default_nodes_per_phase",
+        ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=1000),
+    )
+    assert not out_of_range.successful
+    read_only = set_one(
+        "cache_dir", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="/tmp/x")
+    )
+    assert not read_only.successful
+    ok = set_one(
+        "default_terrain",
+        ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="rigid"),
+    )
+    assert ok.successful
+
+
+@needs_planner
+def test_the_suite_stops_cleanly_on_sigint(suite: Suite, client: Client) -> None:
+    # Runs last in this module (pytest keeps file order).
+    suite.proc.send_signal(signal.SIGINT)
+    assert suite.proc.wait(timeout=30) == 0, suite.out.read_text()
+    out = suite.out.read_text()
+    assert "  planner_node: stopped" in out
+    assert "stopped" in suite.planner_log()
