@@ -174,8 +174,7 @@ def run_planner(tmp_path: Path, yaml_text: str) -> subprocess.CompletedProcess[s
 
     params = tmp_path / "p.yaml"
     params.write_text(yaml_text, encoding="utf-8")
-    env = dict(workspace.ros_environment())
-    env.update(bare_env() | {"PATH": env.get("PATH", "/usr/bin:/bin")})
+    env = workspace.ros_environment(base=bare_env())
     return subprocess.run(
         [str(planner_executable()), "--ros-args", "--params-file", str(params)],
         capture_output=True,

@@ -105,8 +105,8 @@ def run(args: argparse.Namespace) -> int:
     override = args.params.expanduser().resolve() if args.params is not None else None
     try:
         env = workspace.ros_environment()
-    except Exception as exc:  # the workspace module says what is missing
-        return _error(f"cannot find the built ROS workspace: {exc}")
+    except workspace.WorkspaceNotBuiltError as exc:  # it says what is missing and what to run
+        return _error(str(exc))
     params_dir = default_params_dir()
     try:
         nodes = launcher.resolve_nodes(
