@@ -1,0 +1,60 @@
+# One-command set-up, tests and demo. From nothing (Debian 12, CPython 3.11):
+#   make test    set-up, then ruff, mypy and pytest
+#   make demo    set-up, then the demo
+# Set-up (tools/setup_env.sh) is incremental: .venv from requirements.lock, the
+# ROS wheel fixes, the editable core, and a colcon build of ros2_ws, each
+# redone only when what it depends on changed (.setup-stamps/).
+
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+# Run a command with the workspace's ROS environment (venv + ros2_ws/install).
+WS_RUN := source tools/ws_env.sh &&
+PYTEST_ARGS ?=
+
+.PHONY: all setup test lint typecheck pytest demo demo-run lock clean distclean help
+
+all: test
+
+help:
+	@echo "make setup      create/update .venv, fix the ROS wheels, build ros2_ws"
+	@echo "make test       setup + ruff + mypy + pytest (PYTEST_ARGS='-k ...' to select)"
+	@echo "make demo       setup + the demo"
+	@echo "make lock       re-resolve tools/requirements.in into requirements.lock"
+	@echo "make clean      remove ros2_ws build products and stamps"
+	@echo "make distclean  clean + remove .venv"
+
+setup:
+	@bash tools/setup_env.sh
+
+test: setup
+	@$(MAKE) --no-print-directory lint typecheck pytest
+
+lint:
+	@echo "[test] ruff check"
+	@$(VENV)/bin/ruff check
+
+typecheck:
+	@echo "[test] mypy terrain_jump/terrain_jump"
+	@$(VENV)/bin/mypy
+
+# pytest exits 5 when it collects no test: make fails on it like on any failure.
+pytest:
+	@echo "[test] pytest tests/"
+	@$(WS_RUN) python -m pytest $(PYTEST_ARGS)
+
+demo: setup
+	@$(MAKE) --no-print-directory demo-run
+
+# The demo job itself (edit here when the demo grows).
+demo-run:
+	$(VENV)/bin/terrain-jump --help
+
+lock:
+	@bash tools/make_lock.sh
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log .setup-stamps
+
+distclean: clean
+	rm -rf $(VENV)
