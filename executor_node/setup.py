@@ -21,7 +21,7 @@ setup(
     zip_safe=True,
     maintainer="terrain_jump maintainers",
     maintainer_email="lab@example.org",
-    description="ROS 2 node serving the /execute_jump action: streams a plan's z_d(t) through a hardware plugin and publishes /actuator_state. Skeleton: the node arrives with the execution issue.",
+    description="ROS 2 node serving the /execute_jump action (skeleton)",
     license="Apache-2.0",
     entry_points={
         # Add the node's executable here ("executor_node = executor_node.executor_node:main"), its

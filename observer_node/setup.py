@@ -21,7 +21,7 @@ setup(
     zip_safe=True,
     maintainer="terrain_jump maintainers",
     maintainer_email="lab@example.org",
-    description="ROS 2 node that turns the camera's /rod_track into /apex observations and records each jump into an MCAP bag. Skeleton: the node arrives with the observation issue.",
+    description="ROS 2 node observing the apex and recording jumps (skeleton)",
     license="Apache-2.0",
     entry_points={
         # Add the node's executable here ("observer_node = observer_node.observer_node:main"), its

@@ -117,7 +117,10 @@ def test_every_node_params_file_is_installed_by_its_package() -> None:
     [
         ("[1, 2", "not valid YAML"),
         ("- a\n- b\n", "expected a ROS parameter file"),
-        ("planner_node:\n  default_terrain: rigid\n", "must hold exactly one key, 'ros__parameters'"),
+        (
+            "planner_node:\n  default_terrain: rigid\n",
+            "must hold exactly one key, 'ros__parameters'",
+        ),
         ("planner_node:\n  ros__parameters: 3\n", "must be a mapping of parameter names"),
         ("plannr_node:\n  ros__parameters: {x: 1}\n", "section 'plannr_node' matches no node"),
     ],
@@ -433,7 +436,10 @@ def test_launch_help_explains_profiles_and_options() -> None:
     [
         (["nosuch"], "unknown profile 'nosuch'; known profiles: lab, sim"),
         (["lab"], "the lab profile needs the copley hardware plugin, not yet available"),
-        (["--params", "/nonexistent/over.yaml"], "params file /nonexistent/over.yaml does not exist"),
+        (
+            ["--params", "/nonexistent/over.yaml"],
+            "params file /nonexistent/over.yaml does not exist",
+        ),
     ],
 )
 def test_launch_refuses_bad_input_and_starts_nothing(

@@ -368,7 +368,8 @@ def test_parameters_are_checked_at_run_time(client: Client) -> None:
     assert set_params.wait_for_service(timeout_sec=5.0)
 
     def set_one(name: str, value: ParameterValue):
-        r = client.call(set_params, SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+        req = SetParameters.Request(parameters=[Parameter(name=name, value=value)])
+        r = client.call(set_params, req)
         return r.results[0]
 
     bad = set_one(

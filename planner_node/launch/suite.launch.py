@@ -16,10 +16,11 @@ Keep the node list in step with terrain_jump/terrain_jump/launch_profiles.py
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 # (package, executable, node name, params file in share/<package>/params/)
 SUITE_NODES = [

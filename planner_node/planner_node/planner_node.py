@@ -217,7 +217,9 @@ class PlannerNode(Node):
             ) from exc
 
         params_dir_text = str(self.get_parameter("params_dir").value).strip()
-        params_dir = Path(params_dir_text).expanduser() if params_dir_text else default_params_dir()
+        params_dir = (
+            Path(params_dir_text).expanduser() if params_dir_text else default_params_dir()
+        )
         if not params_dir.is_dir():
             raise StartupError(f"params_dir {str(params_dir)!r} is not a directory")
         cache_text = str(self.get_parameter("cache_dir").value).strip()

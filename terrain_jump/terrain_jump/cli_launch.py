@@ -13,7 +13,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from terrain_jump.launch_profiles import DEFAULT_PROFILE, ProfileError, describe_profiles, get_profile
+from terrain_jump.launch_profiles import (
+    DEFAULT_PROFILE,
+    ProfileError,
+    describe_profiles,
+    get_profile,
+)
 
 DESCRIPTION = """\
 Start the suite's ROS 2 nodes, each as its own process with its parameter

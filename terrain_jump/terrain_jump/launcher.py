@@ -291,7 +291,7 @@ class Launcher:
         self._signals.append(signum)
 
     def _install_handlers(self) -> dict[int, Any]:
-        previous = {}
+        previous: dict[int, Any] = {}
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             previous[sig] = signal.signal(sig, self._on_signal)
         return previous

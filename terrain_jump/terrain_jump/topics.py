@@ -20,7 +20,12 @@ Kind = Literal["topic", "service", "action"]
 #: Latched data: the latest value only, delivered to late subscribers
 #: (use it on the publisher AND the subscriber).
 LATCHED_QOS = MappingProxyType(
-    {"reliability": "reliable", "durability": "transient_local", "history": "keep_last", "depth": 1}
+    {
+        "reliability": "reliable",
+        "durability": "transient_local",
+        "history": "keep_last",
+        "depth": 1,
+    }
 )
 
 #: Events that must all arrive (apex observations): a small reliable queue.
