@@ -27,8 +27,14 @@ help:
 setup:
 	@bash tools/setup_env.sh
 
+# Runs every check even when an earlier one fails, then fails if any failed.
 test: setup
-	@$(MAKE) --no-print-directory lint typecheck pytest
+	@failed=""; \
+	for t in lint typecheck pytest; do \
+	  $(MAKE) --no-print-directory $$t || failed="$$failed $$t"; \
+	done; \
+	if [ -n "$$failed" ]; then echo "[test] FAILED:$$failed"; exit 1; fi; \
+	echo "[test] all checks passed (ruff, mypy, pytest)"
 
 lint:
 	@echo "[test] ruff check"

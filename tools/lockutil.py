@@ -57,7 +57,7 @@ def read_lock(path: str) -> dict[str, str]:
 
 
 def cmd_freeze() -> int:
-    for name, (version, dist) in sorted(installed().items()):
+    for _name, (version, dist) in sorted(installed().items()):
         print(f"{dist.metadata['Name']}=={version}")
     return 0
 

@@ -164,23 +164,24 @@ def node_executable(package: str, executable: str, ws: Workspace | None = None) 
 def _dsv_commands(prefix: Path, package: str) -> list[tuple[str, str, str]]:
     """The ``(type, variable, value)`` lines a package's ``package.dsv`` implies."""
     commands: list[tuple[str, str, str]] = []
+    seen: set[Path] = set()
 
-    def read(dsv: Path, depth: int) -> None:
-        if depth > 10 or not dsv.is_file():
+    def read(dsv: Path) -> None:
+        if dsv in seen or not dsv.is_file():
             return
+        seen.add(dsv)
         for line in dsv.read_text().splitlines():
             parts = line.strip().split(";")
             if len(parts) < 2:
                 continue
             kind = parts[0]
             if kind == "source":
-                target = (prefix / parts[1]) if not os.path.isabs(parts[1]) else Path(parts[1])
-                if target.suffix == ".dsv":
-                    read(target, depth + 1)
+                # A hook script (.sh, .bash, .ps1, ...) stands for its .dsv twin.
+                read((prefix / parts[1]).with_suffix(".dsv"))
             elif len(parts) >= 3:
                 commands.append((kind, parts[1], ";".join(parts[2:])))
 
-    read(prefix / "share" / package / "package.dsv", 0)
+    read(prefix / "share" / package / "package.dsv")
     return commands
 
 

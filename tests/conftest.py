@@ -1,0 +1,103 @@
+"""Shared set-up of the system tests.
+
+- DDS traffic stays on this machine and on a domain of this run:
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID = 1 + pid % 100
+  are put in os.environ here, so nodes the tests start inherit them
+  (TERRAIN_JUMP_TEST_DOMAIN_ID overrides the id).
+- Run without the ROS workspace's environment (``.venv/bin/pytest`` with
+  nothing sourced), pytest re-executes itself once with it
+  (terrain_jump.workspace.ensure_ros_environment), when the workspace is built.
+- Fixtures: ``ros_domain_id``, ``ros_context`` (an isolated rclpy Context on
+  that domain, shut down after the test) and ``spin_in_thread`` (spins an
+  executor in a daemon thread until the test ends).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+
+DOMAIN_ID = int(os.environ.get("TERRAIN_JUMP_TEST_DOMAIN_ID") or 1 + os.getpid() % 100)
+os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+_WORKSPACE_PROBLEM: str | None = None
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Re-execute pytest with the workspace's environment when it lacks it."""
+    global _WORKSPACE_PROBLEM
+    from terrain_jump import workspace
+
+    try:
+        ws = workspace.find_workspace()
+        if workspace.environment_ready(ws=ws):
+            return
+        if os.environ.get("PYTEST_XDIST_WORKER"):
+            raise workspace.WorkspaceNotBuiltError("not re-executing an xdist worker")
+        # Give the terminal back before replacing the process (pytest captures
+        # the standard streams while it loads conftest files).
+        capman = config.pluginmanager.getplugin("capturemanager")
+        if capman is not None:
+            capman.suspend_global_capture(in_=True)
+        workspace.ensure_ros_environment()  # re-executes; returns only if ready
+    except workspace.WorkspaceNotBuiltError as exc:
+        _WORKSPACE_PROBLEM = str(exc)
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    lines = [f"ROS_DOMAIN_ID={DOMAIN_ID} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"]
+    if _WORKSPACE_PROBLEM:
+        lines.append(f"ROS workspace NOT in the environment: {_WORKSPACE_PROBLEM}")
+    return lines
+
+
+@pytest.fixture(scope="session")
+def ros_domain_id() -> int:
+    """The ROS_DOMAIN_ID of this test run (also in os.environ)."""
+    return DOMAIN_ID
+
+
+@pytest.fixture
+def ros_context(ros_domain_id: int) -> Iterator[Any]:
+    """An rclpy Context of its own, initialised on this run's domain."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain_id)
+    try:
+        yield ctx
+    finally:
+        if ctx.ok():
+            rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def spin_in_thread() -> Iterator[Callable[[Any], threading.Thread]]:
+    """``spin_in_thread(executor)``: spin it in a daemon thread; shut down at teardown."""
+    started: list[tuple[Any, threading.Thread]] = []
+
+    def start(executor: Any) -> threading.Thread:
+        thread = threading.Thread(target=_spin, args=(executor,), daemon=True)
+        thread.start()
+        started.append((executor, thread))
+        return thread
+
+    yield start
+    for executor, thread in reversed(started):
+        executor.shutdown(timeout_sec=5.0)
+        thread.join(timeout=5.0)
+
+
+def _spin(executor: Any) -> None:
+    from rclpy.executors import ExternalShutdownException
+
+    try:
+        executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
