@@ -290,10 +290,8 @@ class PlannerNode(Node):
     def _on_plan_jump(
         self, request: PlanJump.Request, response: PlanJump.Response
     ) -> PlanJump.Response:
-        description = (
-            f"apex {request.target_apex_height:.4g} m on "
-            f"{request.terrain.strip() or 'the default terrain'}"
-        )
+        terrain = request.terrain.strip() or str(self.get_parameter("default_terrain").value)
+        description = f"apex {request.target_apex_height:.4g} m on {terrain}"
         with self._state_lock:
             if self._active is not None:
                 message = self._busy_message(self._active)
