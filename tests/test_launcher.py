@@ -350,7 +350,7 @@ def test_launcher_reports_a_node_that_crashed_and_stops_the_others(
 ) -> None:
     a = write_params(tmp_path / "a.yaml", "steady")
     b = write_params(tmp_path / "b.yaml", "fragile")
-    lp = launch([f"steady:{a}", f"fragile:{b}:exit_after_s:=2.0 exit_code:=3"])
+    lp = launch([f"steady:{a}", f"fragile:{b}:exit_after_s:=3.0 exit_code:=3"])
     assert lp.wait() == 1, lp.output
     out = lp.output
     assert "node fragile died: exited with code 3" in out
@@ -480,3 +480,11 @@ def test_launch_with_nothing_sourced_reports_the_planner_refusing_a_bad_paramete
     assert len(run_dirs) == 1
     assert (run_dirs[0] / "planner_node.log").is_file()
     assert (logs / "latest").resolve() == run_dirs[0].resolve()
+
+
+def test_launch_without_a_built_workspace_says_to_run_make_setup(tmp_path: Path) -> None:
+    env = bare_env() | {"TERRAIN_JUMP_WS": str(tmp_path / "no_ws")}
+    result = run_cli("--log-dir", str(tmp_path / "logs"), env=env)
+    assert result.returncode == 2
+    assert "terrain-jump launch: error:" in result.stderr and "make setup" in result.stderr
+    assert not (tmp_path / "logs").exists()

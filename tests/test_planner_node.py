@@ -299,7 +299,7 @@ def request(target: float, terrain: str = "", **fields) -> PlanJump.Request:
 
 @needs_planner
 def test_plan_jump_returns_a_valid_plan_and_latches_it(client: Client) -> None:
-    response = client.call(client.plan_jump, request(0.06, "poppy_seeds"))
+    response = client.call(client.plan_jump, request(0.06, "poppy_seeds", time_limit=30.0))
     assert response.success, response.message
     plan = conversions.msg_to_plan(response.plan)
     assert plan.terrain == "poppy_seeds"
