@@ -284,7 +284,10 @@ class Launcher:
 
     # -- output --------------------------------------------------------------
     def _say(self, text: str) -> None:
-        print(text, file=self.out, flush=True)
+        try:
+            print(text, file=self.out, flush=True)
+        except (OSError, ValueError):  # terminal gone (SIGHUP) or pipe closed:
+            pass  # keep supervising; the run directory still has every log
 
     # -- signals -------------------------------------------------------------
     def _on_signal(self, signum: int, _frame: Any) -> None:
