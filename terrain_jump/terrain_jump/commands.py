@@ -40,13 +40,15 @@ class HermiteCommand:
         for name, arr in (("time", t), ("z_d", z), ("zdot_d", v)):
             if not np.all(np.isfinite(arr)):
                 k = int(np.argmin(np.isfinite(arr)))
-                raise CommandError(f"command {name}[{k}] is {arr[k]!r}: values must be finite")
+                raise CommandError(
+                    f"command {name}[{k}] is {float(arr[k])!r}: values must be finite"
+                )
         steps = np.diff(t)
         if np.any(steps <= 0.0):
             k = int(np.argmax(steps <= 0.0))
             raise CommandError(
-                f"command times must be strictly increasing: time[{k + 1}] = {t[k + 1]!r} s "
-                f"after time[{k}] = {t[k]!r} s"
+                f"command times must be strictly increasing: "
+                f"time[{k + 1}] = {float(t[k + 1])!r} s after time[{k}] = {float(t[k])!r} s"
             )
 
     @classmethod
