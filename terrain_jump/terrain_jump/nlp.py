@@ -1,0 +1,408 @@
+"""The multi-phase direct collocation NLP of the paper's section III.
+
+One NLP per parameter set, phase schedule and node count; the target hop
+height is an NLP parameter, so one compiled solver serves every target.
+
+Decision variables (all scaled to order one, see ``_SCALES``):
+
+* the duration T_i of each phase (free, bounded);
+* at every node: the state x = [z_m, zdot_m, z_r, zdot_r, z_f, zdot_f, e_int]
+  as a deviation from the rest state, and the command (z_d, zdot_d, zddot_d).
+  Neighbouring phases share their boundary node, so states and command are
+  continuous through every phase change.
+
+Constraints: trapezoidal defects (C1) of the state dynamics of
+:func:`terrain_jump.model.phase_dynamics` (unsaturated eq 6: the plan must
+keep |F_m| within the limit by itself) and of the command chain
+z_d -> zdot_d -> zddot_d; the task limits of footnote 3 at every node; the
+contact conditions of each phase (below); CoM apex at the end of flight
+(m_m zdot_m + m_r zdot_r + m_f zdot_f = 0) and the hop-height condition
+z_r(apex) - z_r(0) = target. Objective (eq 14): the trapezoidal integral of the
+squared actuator velocity (zdot_m - zdot_r)^2, plus a tiny penalty on the
+command's second derivative, which the trapezoidal rule otherwise leaves free
+to alternate.
+
+Contact conditions per phase (the ``load`` is F_s + m_f g):
+
+* ``stance`` (rigid): load >= margin at every node but the last; load = 0
+  at the last (takeoff, paper section II-A).
+* ``penetration``: ddot >= 0 (one-way terrain, no restoring motion); at its
+  first node the load is at least the static granular force (the grains
+  yield), and its last node has ddot = 0 (the foot stops).
+* ``hold``: the foot is still and the load stays between 0 and the static
+  granular force at its depth, with margins at interior nodes; a hold
+  before flight ends with load = 0 (takeoff needs ddot = 0 and tension).
+* ``flight``: the foot stays above its takeoff height (no landing).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from terrain_jump import model
+from terrain_jump.params import ModelParams
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_NODES_PER_PHASE = 31
+LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
+LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
+COMMAND_ACCEL_WEIGHT = 1e-9  # [s^4] penalty on zddot_d^2 (fixes the trapezoid's free mode)
+
+# Physical size of one unit of each scaled variable.
+_STATE_SCALE = np.array([0.01, 0.3, 0.01, 0.3, 0.01, 0.3, 0.002])
+_COMMAND_SCALE = np.array([0.01, 0.3, 30.0])
+_DURATION_SCALE = 0.1
+_N_NODE = model.N_STATES + 4  # variables per node: state, command, and the duration of the
+# phase of the interval starting here (copied per interval, so the KKT matrix stays banded)
+
+# Bounds on a phase's duration [s].
+MIN_PHASE_DURATION_S = 1e-3
+MAX_PHASE_DURATION_S = 0.6
+# Cold-start durations [s] (the paper's "non-zero time duration").
+INITIAL_DURATION_S = {"stance": 0.15, "hold": 0.05, "penetration": 0.1, "flight": 0.12}
+
+
+@dataclass
+class NLPSolution:
+    """The raw result of one IPOPT solve, unscaled to SI units."""
+
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    objective: float
+    constraint_violation: float
+    durations_s: FloatArray
+    time_s: FloatArray  # node times (shared boundary nodes appear once)
+    states: FloatArray  # (7, n_nodes), absolute
+    command: FloatArray  # (3, n_nodes): z_d, zdot_d, zddot_d
+    motor_force_n: FloatArray
+    ground_force_n: FloatArray
+    node_phase: list[str]  # phase of each interval's left node (last node: last phase)
+    phase_start_index: list[int]
+    primal: FloatArray  # scaled decision vector (for warm starts)
+    lam_x: FloatArray
+    lam_g: FloatArray
+
+
+class JumpNLP:
+    """The collocation NLP for one parameter set, schedule and node count."""
+
+    def __init__(self, params: ModelParams, *, nodes_per_phase: int = DEFAULT_NODES_PER_PHASE):
+        if nodes_per_phase < 3:
+            raise ValueError(f"nodes_per_phase must be >= 3, got {nodes_per_phase}")
+        self.params = params
+        self.phases = params.terrain.phase_schedule
+        self.n = nodes_per_phase
+        self.n_phases = len(self.phases)
+        self.n_nodes = self.n_phases * (self.n - 1) + 1
+        self.rest = np.array(model.rest_state(params))
+        self.phase_start = [i * (self.n - 1) for i in range(self.n_phases)]
+        self._build()
+
+    # --- layout ---------------------------------------------------------
+
+    @property
+    def n_vars(self) -> int:
+        """Length of the decision vector."""
+        return _N_NODE * self.n_nodes
+
+    def _node_slice(self, j: int) -> slice:
+        start = _N_NODE * j
+        return slice(start, start + _N_NODE)
+
+    def _duration_index(self, j: int) -> int:
+        """Index of the duration copy held by node j (the phase of interval j..j+1)."""
+        return self._node_slice(j).start + model.N_STATES + 3
+
+    # --- construction ---------------------------------------------------
+
+    def _build(self) -> None:
+        p = self.params
+        robot = p.robot
+        g_acc = robot.gravity_m_per_s2
+        lim = p.limits
+        am = p.terrain.added_mass
+        w = ca.SX.sym("w", self.n_vars)
+        target = ca.SX.sym("target")  # [m] hop height
+
+        xs, us = [], []
+        for j in range(self.n_nodes):
+            v = w[self._node_slice(j)]
+            xs.append([self.rest[k] + _STATE_SCALE[k] * v[k] for k in range(model.N_STATES)])
+            us.append([_COMMAND_SCALE[k] * v[model.N_STATES + k] for k in range(3)])
+
+        lbw = np.full(self.n_vars, -np.inf)
+        ubw = np.full(self.n_vars, np.inf)
+        for a in range(self.n_nodes - 1):
+            lbw[self._duration_index(a)] = MIN_PHASE_DURATION_S / _DURATION_SCALE
+            ubw[self._duration_index(a)] = MAX_PHASE_DURATION_S / _DURATION_SCALE
+        lbw[self._duration_index(self.n_nodes - 1)] = 0.0  # unused slot of the last node
+        ubw[self._duration_index(self.n_nodes - 1)] = 0.0
+
+        g: list[Any] = []
+        lbg: list[float] = []
+        ubg: list[float] = []
+        g_scale: list[float] = []
+
+        def add(expr: Any, lo: float, hi: float, scale: float = 1.0) -> None:
+            g.append(expr / scale)
+            lbg.append(lo / scale)
+            ubg.append(hi / scale)
+            g_scale.append(scale)
+
+        def fix_var(j: int, k: int, value_si: float) -> None:
+            idx = self._node_slice(j).start + k
+            scale = _STATE_SCALE[k] if k < model.N_STATES else _COMMAND_SCALE[k - model.N_STATES]
+            base = self.rest[k] if k < model.N_STATES else 0.0
+            lbw[idx] = ubw[idx] = (value_si - base) / scale
+
+        # Rest at t = 0, command at rest.
+        for k in range(model.N_STATES):
+            fix_var(0, k, float(self.rest[k]))
+        fix_var(0, model.N_STATES + 0, 0.0)
+        fix_var(0, model.N_STATES + 1, 0.0)
+
+        # The task limits, less a small margin for the collocation error between the
+        # plan and the executed trajectory.
+        force_limit = lim.max_motor_force_n * (1.0 - LIMIT_MARGIN)
+        stroke_limit = lim.max_actuator_stroke_m * (1.0 - LIMIT_MARGIN)
+        objective: Any = 0
+        dyn_cache: dict[tuple[int, str], tuple[Any, model.Forces]] = {}
+
+        def dynamics(j: int, phase: str) -> tuple[Any, model.Forces]:
+            key = (j, phase)
+            if key not in dyn_cache:
+                xdot, forces = model.phase_dynamics(
+                    p, phase, xs[j], us[j][0], us[j][1], us[j][2], saturate=False
+                )
+                dyn_cache[key] = (xdot, forces)
+            return dyn_cache[key]
+
+        takeoff_node = self.phase_start[-1]
+        for i, phase in enumerate(self.phases):
+            j0 = self.phase_start[i]
+            nodes = range(j0, j0 + self.n)
+            foot_fixed = phase in model.FOOT_FIXED_PHASES
+            for j in nodes:
+                if foot_fixed:
+                    fix_var(j, 5, 0.0)
+            for a in range(j0, j0 + self.n - 1):
+                b = a + 1
+                h = w[self._duration_index(a)] * (_DURATION_SCALE / (self.n - 1))
+                if a > j0:  # one duration per phase, copied along its intervals
+                    add(w[self._duration_index(a)] - w[self._duration_index(a - 1)], 0.0, 0.0)
+                fa, _ = dynamics(a, phase)
+                fb, _ = dynamics(b, phase)
+                for k in range(model.N_STATES):
+                    if foot_fixed and k == 5:
+                        continue  # zdot_f is pinned to 0 by its bounds
+                    add(xs[b][k] - xs[a][k] - 0.5 * h * (fa[k] + fb[k]), 0.0, 0.0,
+                        _STATE_SCALE[k])
+                # command chain z_d' = zdot_d, zdot_d' = zddot_d
+                for k in range(2):
+                    add(us[b][k] - us[a][k] - 0.5 * h * (us[a][k + 1] + us[b][k + 1]), 0.0, 0.0,
+                        _COMMAND_SCALE[k])
+                # Limits between nodes: at the interval midpoint, with the cubic Hermite
+                # interpolation of state and command that the drive and plant follow.
+                x_mid = [0.5 * (xs[a][k] + xs[b][k]) + h / 8.0 * (fa[k] - fb[k])
+                         for k in range(model.N_STATES)]
+                z_mid = 0.5 * (us[a][0] + us[b][0]) + h / 8.0 * (us[a][1] - us[b][1])
+                zd_mid = 1.5 * (us[b][0] - us[a][0]) / h - 0.25 * (us[a][1] + us[b][1])
+                zdd_mid = (us[b][1] - us[a][1]) / h
+                _, mid_forces = model.phase_dynamics(
+                    p, phase, x_mid, z_mid, zd_mid, zdd_mid, saturate=False
+                )
+                add(mid_forces.motor, -force_limit, force_limit, 10.0)
+                add(x_mid[0] - x_mid[2], -stroke_limit, stroke_limit, 0.01)
+                ra = xs[a][1] - xs[a][3]
+                rb = xs[b][1] - xs[b][3]
+                objective += 0.5 * h * (ra**2 + rb**2)
+                objective += COMMAND_ACCEL_WEIGHT * 0.5 * h * (us[a][2] ** 2 + us[b][2] ** 2)
+
+            for j in nodes:
+                x = xs[j]
+                _, forces = dynamics(j, phase)
+                first, last = j == j0, j == j0 + self.n - 1
+                # task limits (footnote 3)
+                add(forces.motor, -force_limit, force_limit, 10.0)
+                add(x[0] - x[2], -stroke_limit, stroke_limit, 0.01)
+                add(x[2] - x[4], lim.min_rod_foot_distance_m, math.inf, 0.01)
+                load = model.ground_load(p, x)
+                if phase == "stance":
+                    if last:
+                        add(load, 0.0, 0.0, 1.0)
+                    elif not first or i > 0:
+                        add(load, LOAD_MARGIN_N, math.inf, 1.0)
+                elif phase == "hold":
+                    assert am is not None
+                    static = model.granular_static_force(robot, am, -x[4])
+                    before_flight = self.phases[i + 1] == "flight"
+                    if last and before_flight:
+                        add(load, 0.0, 0.0, 1.0)
+                    elif not first and not last:
+                        add(load, LOAD_MARGIN_N, math.inf, 1.0)
+                        add(static - load, LOAD_MARGIN_N, math.inf, 1.0)
+                    else:
+                        add(load, 0.0, math.inf, 1.0)
+                        add(static - load, 0.0, math.inf, 1.0)
+                elif phase == "penetration":
+                    assert am is not None
+                    add(-x[5], 0.0, math.inf, 0.1)  # ddot >= 0
+                    if first:
+                        static = model.granular_static_force(robot, am, -x[4])
+                        add(load - static, 0.0, math.inf, 1.0)  # the grains yield
+                    if last:
+                        fix_var(j, 5, 0.0)  # the foot stops
+                elif phase == "flight" and j > j0:
+                    add(x[4] - xs[takeoff_node][4], 0.0, math.inf, 0.01)
+                    add(model.com_velocity(robot, x), 0.0 if not last else -math.inf,
+                        math.inf, 0.1)
+        apex = xs[-1]
+        add(model.com_velocity(robot, apex), 0.0, 0.0, 0.1)
+        hop = apex[2] - xs[0][2]
+        add(hop - target, 0.0, 0.0, 0.01)
+        del g_acc
+
+        self._w = w
+        self._target = target
+        self.lbw, self.ubw = lbw, ubw
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        self.g_scale = np.array(g_scale)
+        nlp = {"x": w, "p": target, "f": objective, "g": ca.vertcat(*g)}
+        self._nlp = nlp
+        # Unscaled outputs at every node, for the plan.
+        motor, ground = [], []
+        for j in range(self.n_nodes):
+            phase = self.phases[self._phase_of_node(j)]
+            _, forces = dynamics(j, phase)
+            motor.append(forces.motor)
+            ground.append(forces.ground)
+        self._outputs = ca.Function(
+            "outputs", [w], [ca.vertcat(*motor), ca.vertcat(*ground), objective]
+        )
+        self._constraints = ca.Function("constraints", [w, target], [ca.vertcat(*g)])
+        self._solvers: dict[tuple[Any, ...], ca.Function] = {}
+
+    def _phase_of_node(self, j: int) -> int:
+        """Phase owning node j (a boundary node belongs to the later phase)."""
+        return min(j // (self.n - 1), self.n_phases - 1)
+
+    # --- solving --------------------------------------------------------
+
+    def solver(self, *, warm: bool, max_iter: int, time_limit_s: float) -> ca.Function:
+        """An IPOPT solver for this NLP (built once per option set)."""
+        key = (warm, max_iter, round(time_limit_s, 6))
+        if key not in self._solvers:
+            opts: dict[str, Any] = {
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "print_time": False,
+                "ipopt.max_iter": max_iter,
+                "ipopt.max_wall_time": time_limit_s,
+                "ipopt.tol": 1e-6,
+                "ipopt.acceptable_tol": 1e-4,
+                "ipopt.constr_viol_tol": 1e-6,
+                "ipopt.mu_strategy": "adaptive",
+                "ipopt.linear_solver": "mumps",
+            }
+            if warm:
+                opts.update(
+                    {
+                        "ipopt.warm_start_init_point": "yes",
+                        "ipopt.warm_start_bound_push": 1e-6,
+                        "ipopt.warm_start_mult_bound_push": 1e-6,
+                        "ipopt.mu_init": 1e-4,
+                    }
+                )
+            self._solvers[key] = ca.nlpsol("jump", "ipopt", self._nlp, opts)
+        return self._solvers[key]
+
+    def zero_guess(self) -> FloatArray:
+        """The paper's cold start: every state and command at zero (here: at rest), with
+        non-zero phase durations."""
+        w0 = np.zeros(self.n_vars)
+        for a in range(self.n_nodes - 1):
+            w0[self._duration_index(a)] = (
+                INITIAL_DURATION_S[self.phases[self._phase_of_node(a)]] / _DURATION_SCALE
+            )
+        return w0
+
+    def solve(
+        self,
+        target_height_m: float,
+        *,
+        guess: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+        max_iter: int = 1000,
+        time_limit_s: float = 5.0,
+    ) -> NLPSolution:
+        """Solve for one hop height; ``guess`` = (primal, lam_x, lam_g) warm-starts IPOPT."""
+        warm = guess is not None
+        solver = self.solver(warm=warm, max_iter=max_iter, time_limit_s=time_limit_s)
+        args: dict[str, Any] = {
+            "p": target_height_m,
+            "lbx": self.lbw,
+            "ubx": self.ubw,
+            "lbg": self.lbg,
+            "ubg": self.ubg,
+        }
+        if guess is None:
+            args["x0"] = self.zero_guess()
+        else:
+            args["x0"], args["lam_x0"], args["lam_g0"] = guess
+        result = solver(**args)
+        stats = solver.stats()
+        return self._unpack(result, stats, target_height_m)
+
+    def _unpack(self, result: dict[str, Any], stats: dict[str, Any], target: float) -> NLPSolution:
+        w = np.array(result["x"]).ravel()
+        durations = np.array([w[self._duration_index(j)] for j in self.phase_start]) * (
+            _DURATION_SCALE
+        )
+        nodes = np.array([w[self._node_slice(j)][: _N_NODE - 1] for j in range(self.n_nodes)]).T
+        states = self.rest[:, None] + _STATE_SCALE[:, None] * nodes[: model.N_STATES]
+        command = _COMMAND_SCALE[:, None] * nodes[model.N_STATES :]
+        times = [0.0]
+        for i in range(self.n_phases):
+            step = durations[i] / (self.n - 1)
+            times.extend(times[-1] + step * np.arange(1, self.n))
+        motor, ground, objective = self._outputs(w)
+        g = np.array(self._constraints(w, target)).ravel()
+        violation = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0) * self.g_scale
+        bound_violation = np.maximum(np.maximum(self.lbw - w, w - self.ubw), 0.0)
+        status = str(stats.get("return_status", "unknown"))
+        node_phase = [self.phases[self._phase_of_node(j)] for j in range(self.n_nodes)]
+        return NLPSolution(
+            success=bool(stats.get("success", False)),
+            status=status,
+            iterations=int(stats.get("iter_count", 0)),
+            solve_time_s=float(stats.get("t_wall_total", math.nan)),
+            objective=float(objective),
+            constraint_violation=float(max(violation.max(initial=0.0),
+                                           bound_violation.max(initial=0.0))),
+            durations_s=durations,
+            time_s=np.array(times),
+            states=states,
+            command=command,
+            motor_force_n=np.array(motor).ravel(),
+            ground_force_n=np.array(ground).ravel(),
+            node_phase=node_phase,
+            phase_start_index=list(self.phase_start),
+            primal=w,
+            lam_x=np.array(result["lam_x"]).ravel(),
+            lam_g=np.array(result["lam_g"]).ravel(),
+        )
+
+
+@lru_cache(maxsize=16)
+def get_nlp(params: ModelParams, nodes_per_phase: int = DEFAULT_NODES_PER_PHASE) -> JumpNLP:
+    """The (cached) NLP of a parameter set and node count."""
+    return JumpNLP(params, nodes_per_phase=nodes_per_phase)
