@@ -236,7 +236,10 @@ def test_batches_and_apex_observation_round_trip() -> None:
     samples=st.lists(
         st.floats(allow_nan=False, allow_infinity=True, width=64), min_size=0, max_size=300
     ),
-    text=st.text(max_size=60),
+    # ROS strings are C strings: no NUL (and no lone surrogates, which UTF-8 cannot hold)
+    text=st.text(
+        st.characters(blacklist_characters="\x00", blacklist_categories=("Cs",)), max_size=60
+    ),
 )
 def test_float_arrays_and_strings_survive_any_values(samples: list[float], text: str) -> None:
     from terrain_msgs.msg import RodTrackBatch

@@ -72,7 +72,7 @@ PY="$VENV/bin/python"
 # The ROS wheels' .pth hook re-executes the interpreter with LD_LIBRARY_PATH set;
 # start it from a clean slate so that it computes the venv's own paths.
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE PYTHONPATH PYTHONHOME
-DEPS_KEY="$(sha "$LOCK" tools/lockutil.py)-$VENV"
+DEPS_KEY="$(sha "$LOCK")-$VENV"
 if ! stamp_ok deps "$DEPS_KEY"; then
   say "installing $(grep -c '==' "$LOCK") pinned packages from requirements.lock into .venv"
   "$PY" -m pip install -q --no-deps --disable-pip-version-check -r "$LOCK" \
