@@ -356,14 +356,6 @@ def test_more_grain_resistance_means_less_sinking_and_a_higher_hop(parameter: st
     assert heights[2] < simulate(params_for("rigid"), command).hop_height_m
 
 
-def test_rigid_plan_on_grains_jumps_lower() -> None:
-    """The paper's control experiment in miniature: the same command, sinking ground, less height."""
-    command = jump_command()
-    rigid = simulate(params_for("rigid"), command)
-    grains = simulate(params_for("poppy_seeds"), command)
-    assert grains.hop_height_m < rigid.hop_height_m
-
-
 def test_command_held_after_its_end() -> None:
     """After the last sample the command holds its final value (z_d series shows it)."""
     command = HermiteCommand.from_samples([0.0, 0.1], [0.0, 0.002], [0.0, 0.0])
