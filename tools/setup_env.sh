@@ -66,7 +66,7 @@ if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c 'import sys; sys.exit(
   [ -e "$VENV" ] && { say "removing broken .venv"; rm -rf "$VENV"; }
   rm -rf "$STAMPS"
   say "creating .venv ($("$PYTHON" -V 2>&1))"
-  "$PYTHON" -m venv "$VENV"
+  "$PYTHON" -m venv "$VENV" || die "'$PYTHON -m venv' failed (Debian's own python3: apt-get install python3-venv)"
 fi
 PY="$VENV/bin/python"
 # The ROS wheels' .pth hook re-executes the interpreter with LD_LIBRARY_PATH set;
@@ -112,8 +112,9 @@ done
 [ ${#base_paths[@]} -gt 0 ] || die "no ROS package found (${ROS_PACKAGES[*]})"
 COLCON_KEY="$FIX_KEY-$(sha tools/setup_env.sh)-$(tree_hash "${ROS_PACKAGES[@]}")"
 colcon_build() {
+  # (called as `if ! colcon_build`, where set -e is off: every step checks itself)
   (
-    cd "$WS"
+    mkdir -p "$WS" && cd "$WS" || exit 1
     # A clean ROS environment: only the venv's prefix, nothing sourced from
     # elsewhere (an outer make's job server flags are not colcon's either).
     unset MAKEFLAGS MFLAGS MAKELEVEL LD_LIBRARY_PATH COLCON_PREFIX_PATH ROS_PACKAGE_PATH
@@ -125,7 +126,16 @@ colcon_build() {
       --symlink-install \
       --event-handlers console_direct- console_stderr+ desktop_notification- status- \
       --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
-      -DPython3_FIND_VIRTUALENV=ONLY
+      -DPython3_FIND_VIRTUALENV=ONLY || exit 1
+    # colcon succeeds on finding nothing: check that every package got installed
+    for p in "${base_paths[@]}"; do
+      p=$(basename "$p")
+      if [ ! -f "install/$p/share/$p/package.xml" ]; then
+        echo "[setup] colcon did not install $p (ros2_ws/install/$p)" >&2
+        exit 1
+      fi
+    done
+    [ -f install/setup.bash ] || { echo "[setup] ros2_ws/install/setup.bash missing" >&2; exit 1; }
   )
 }
 if ! stamp_ok colcon "$COLCON_KEY" || [ ! -f "$WS/install/setup.bash" ]; then
