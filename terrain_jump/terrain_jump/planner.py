@@ -52,6 +52,7 @@ class PlanOutcome:
     solve_time_s: float = 0.0  # IPOPT time of all solves of this request
     iterations: int = 0
     corrections: int = 0
+    target_offset_m: float = 0.0  # NLP target minus the requested one (collocation error)
     timings: dict[str, float] = field(default_factory=dict)
 
 
@@ -94,11 +95,14 @@ def plan_jump(
     max_iter: int = 1000,
     verify: bool = True,
     reachable: tuple[float, float] | None = None,
+    target_offset_m: float = 0.0,
 ) -> PlanOutcome:
     """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
 
     ``guess`` (primal, lam_x, lam_g of a solution of the same NLP) warm-starts
-    IPOPT; otherwise the solve starts from zeros. ``reachable`` = (lowest,
+    IPOPT; otherwise the solve starts from zeros. ``target_offset_m`` is added
+    to the NLP's hop-height condition from the start (a neighbour's correction,
+    see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve. ``reachable`` = (lowest,
     highest) hop heights of this terrain: a target outside is refused before
     any solve. ``time_limit_s`` caps the wall-clock time of IPOPT (all solves).
     """
@@ -121,7 +125,7 @@ def plan_jump(
             )
     problem = nlp.get_nlp(params, nodes_per_phase)
     timings: dict[str, float] = {}
-    nlp_target = target_apex_height_m
+    nlp_target = target_apex_height_m + target_offset_m
     total_solve = 0.0
     iterations = 0
     corrections = 0
@@ -142,8 +146,10 @@ def plan_jump(
                 corrections=corrections,
             )
         t0 = time.perf_counter()
+        # IPOPT's own wall-time limit applies to each solve (solvers are built per
+        # limit, so the limit is the request's, not what remains of it).
         solution = problem.solve(
-            nlp_target, guess=current_guess, max_iter=max_iter, time_limit_s=remaining
+            nlp_target, guess=current_guess, max_iter=max_iter, time_limit_s=time_limit_s
         )
         solve_wall = time.perf_counter() - t0
         timings[f"solve_{corrections}"] = solve_wall
@@ -226,6 +232,7 @@ def plan_jump(
         solve_time_s=total_solve,
         iterations=iterations,
         corrections=corrections,
+        target_offset_m=nlp_target - target_apex_height_m,
         timings=timings,
     )
 

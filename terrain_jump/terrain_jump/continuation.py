@@ -1,0 +1,183 @@
+"""Many plans at once: height sweeps by continuation, and the reachable range.
+
+Continuation warm-starts each target from its neighbour's solution, so the
+strategy morphs smoothly with height (paper Fig. 6) and stays in one family
+of local optima; a cold start from zeros may land in another family, which
+:func:`sweep` reports when asked to compare.
+
+The reachable range is found the same way, on verified plans: continuation
+upward in steps, then bisection between the highest plan that hits its target
+in simulation and the lowest that does not. (Maximising the hop inside the
+NLP is no substitute: the optimiser then exploits the trapezoidal rule's
+error and "reaches" heights the simulated robot does not.)
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Sequence
+from contextlib import nullcontext
+from dataclasses import dataclass
+
+from terrain_jump import nlp
+from terrain_jump.params import ModelParams
+from terrain_jump.planner import PlanOutcome, plan_jump
+from terrain_jump.solution_cache import SolutionCache
+
+MIN_HOP_HEIGHT_M = 0.005  # below this a "jump" is a grazing contact, not a plan
+REACH_START_M = 0.03
+REACH_STEP_M = 0.01
+REACH_RESOLUTION_M = 0.001
+REACH_CEILING_M = 0.4
+# Objectives further apart than this (relative) are different strategy families.
+FAMILY_TOLERANCE = 0.01
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class SweepEntry:
+    """One target of a sweep."""
+
+    target_m: float
+    outcome: PlanOutcome  # by continuation (warm from the neighbour)
+    cold: PlanOutcome | None = None  # from zeros, when compared
+
+    @property
+    def other_family(self) -> bool:
+        """True when the cold start converged to a different local optimum."""
+        if self.cold is None or not (self.outcome.success and self.cold.success):
+            return False
+        assert self.outcome.plan is not None and self.cold.plan is not None
+        a, b = self.outcome.plan.objective, self.cold.plan.objective
+        return abs(a - b) > FAMILY_TOLERANCE * max(abs(a), abs(b), 1e-12)
+
+
+def _guess_of(outcome: PlanOutcome) -> nlp.NLPSolution | None:
+    return outcome.solution if outcome.success else None
+
+
+def sweep(
+    params: ModelParams,
+    heights_m: Sequence[float],
+    *,
+    nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
+    compare_cold: bool = False,
+    time_limit_s: float = 5.0,
+    cache: SolutionCache | None = None,
+    progress: Progress | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> list[SweepEntry]:
+    """Plan every height in order, each warm-started from the previous success.
+
+    The first target starts from zeros. With ``compare_cold`` every target is
+    also solved from zeros, to show where a cold start lands in another family.
+    """
+    entries: list[SweepEntry] = []
+    previous: nlp.NLPSolution | None = None
+    previous_id = ""
+    previous_offset = 0.0
+    for k, target in enumerate(heights_m):
+        if should_stop is not None and should_stop():
+            break
+        guess = None if previous is None else (previous.primal, previous.lam_x, previous.lam_g)
+        outcome = plan_jump(
+            params, target, nodes_per_phase=nodes_per_phase, guess=guess,
+            guess_id=previous_id, time_limit_s=time_limit_s, target_offset_m=previous_offset,
+        )
+        if not outcome.success and guess is not None:
+            # A failed continuation step gets a second chance from zeros.
+            outcome = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
+                                time_limit_s=time_limit_s)
+        cold = None
+        if compare_cold:
+            cold = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
+                             time_limit_s=time_limit_s)
+        entry = SweepEntry(target, outcome, cold)
+        entries.append(entry)
+        solution = _guess_of(outcome)
+        if solution is not None:
+            previous = solution
+            previous_offset = outcome.target_offset_m
+            previous_id = outcome.plan.id if outcome.plan is not None else ""
+            if cache is not None:
+                cache.store(target, (solution.primal, solution.lam_x, solution.lam_g),
+                            solution.objective, outcome.target_offset_m)
+        if progress is not None:
+            status = "ok" if outcome.success else "FAILED"
+            extra = "  (cold start: other family)" if entry.other_family else ""
+            progress(f"[{k + 1}/{len(heights_m)}] {params.terrain.name} "
+                     f"{target * 1e3:6.1f} mm: {status} - {outcome.message}{extra}")
+    return entries
+
+
+def find_reachable_range(
+    params: ModelParams,
+    *,
+    nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
+    cache: SolutionCache | None = None,
+    progress: Progress | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    time_limit_s: float = 3.0,
+    solve_lock: threading.Lock | None = None,
+) -> tuple[float, float] | None:
+    """(lowest, highest) hop height with a verified plan, to REACH_RESOLUTION_M.
+
+    None when even the first step (REACH_START_M) has no plan, or when stopped.
+    The result is stored in ``cache`` if given. ``solve_lock`` is held around
+    each solve (so other users of the same solvers get turns in between).
+    """
+    offsets: dict[int, float] = {}  # id(solution) -> its NLP target offset
+
+    def attempt(target: float, guess_from: nlp.NLPSolution | None) -> PlanOutcome:
+        guess = None if guess_from is None else (
+            guess_from.primal, guess_from.lam_x, guess_from.lam_g)
+        offset = 0.0 if guess_from is None else offsets.get(id(guess_from), 0.0)
+        with solve_lock or nullcontext():
+            outcome = plan_jump(params, target, nodes_per_phase=nodes_per_phase, guess=guess,
+                                time_limit_s=time_limit_s, target_offset_m=offset)
+            if not outcome.success and guess is not None:
+                outcome = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
+                                    time_limit_s=time_limit_s)
+        if progress is not None:
+            progress(f"reachability {params.terrain.name}: {target * 1e3:.1f} mm "
+                     f"{'ok' if outcome.success else 'no plan'}")
+        if outcome.solution is not None:
+            offsets[id(outcome.solution)] = outcome.target_offset_m
+        if outcome.success and cache is not None and outcome.solution is not None:
+            s = outcome.solution
+            cache.store(target, (s.primal, s.lam_x, s.lam_g), s.objective,
+                        outcome.target_offset_m)
+        return outcome
+
+    first = attempt(REACH_START_M, None)
+    if not first.success:
+        return None
+    best_ok, best_solution = REACH_START_M, first.solution
+    failed_at: float | None = None
+    target = REACH_START_M
+    while target < REACH_CEILING_M:
+        if should_stop is not None and should_stop():
+            return None
+        target = round(target + REACH_STEP_M, 6)
+        outcome = attempt(target, best_solution)
+        if not outcome.success:
+            failed_at = target
+            break
+        best_ok, best_solution = target, outcome.solution
+    if failed_at is not None:
+        lo, hi = best_ok, failed_at
+        while hi - lo > REACH_RESOLUTION_M:
+            if should_stop is not None and should_stop():
+                return None
+            mid = round(0.5 * (lo + hi), 6)
+            outcome = attempt(mid, best_solution)
+            if outcome.success:
+                lo, best_solution = mid, outcome.solution
+            else:
+                hi = mid
+        best_ok = lo
+    low = MIN_HOP_HEIGHT_M
+    if cache is not None:
+        cache.store_reachable(low, best_ok)
+    return low, best_ok
