@@ -38,6 +38,7 @@ Contact conditions per phase (the ``load`` is F_s + m_f g):
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -54,7 +55,7 @@ FloatArray = NDArray[np.float64]
 DEFAULT_NODES_PER_PHASE = 31
 LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
-COMMAND_ACCEL_WEIGHT = 1e-9  # [s^4] penalty on zddot_d^2 (fixes the trapezoid's free mode)
+COMMAND_ACCEL_WEIGHT = 1e-7  # [s^4] penalty on zddot_d^2 (fixes the trapezoid's free mode)
 
 # Physical size of one unit of each scaled variable.
 _STATE_SCALE = np.array([0.01, 0.3, 0.01, 0.3, 0.01, 0.3, 0.002])
@@ -358,11 +359,15 @@ class JumpNLP:
             args["x0"] = self.zero_guess()
         else:
             args["x0"], args["lam_x0"], args["lam_g0"] = guess
+        t0 = time.perf_counter()
         result = solver(**args)
+        wall = time.perf_counter() - t0
         stats = solver.stats()
-        return self._unpack(result, stats, target_height_m)
+        return self._unpack(result, stats, target_height_m, wall)
 
-    def _unpack(self, result: dict[str, Any], stats: dict[str, Any], target: float) -> NLPSolution:
+    def _unpack(
+        self, result: dict[str, Any], stats: dict[str, Any], target: float, wall_s: float
+    ) -> NLPSolution:
         w = np.array(result["x"]).ravel()
         durations = np.array([w[self._duration_index(j)] for j in self.phase_start]) * (
             _DURATION_SCALE
@@ -384,7 +389,7 @@ class JumpNLP:
             success=bool(stats.get("success", False)),
             status=status,
             iterations=int(stats.get("iter_count", 0)),
-            solve_time_s=float(stats.get("t_wall_total", math.nan)),
+            solve_time_s=wall_s,
             objective=float(objective),
             constraint_violation=float(max(violation.max(initial=0.0),
                                            bound_violation.max(initial=0.0))),

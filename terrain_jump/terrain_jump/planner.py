@@ -151,9 +151,10 @@ def plan_jump(
         solution = problem.solve(
             nlp_target, guess=current_guess, max_iter=max_iter, time_limit_s=time_limit_s
         )
-        solve_wall = time.perf_counter() - t0
-        timings[f"solve_{corrections}"] = solve_wall
-        total_solve += solve_wall
+        # IPOPT's time only; building a solver on first use is reported apart.
+        timings[f"solve_{corrections}"] = solution.solve_time_s
+        timings[f"build_{corrections}"] = time.perf_counter() - t0 - solution.solve_time_s
+        total_solve += solution.solve_time_s
         iterations += solution.iterations
         if not solution.success:
             status = solution.status

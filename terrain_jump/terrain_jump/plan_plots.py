@@ -1,0 +1,115 @@
+"""Figures of plans and sweeps (matplotlib, Agg backend; files written atomically)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from terrain_jump.plan import Plan  # noqa: E402
+from terrain_jump.simulator import SimulationResult  # noqa: E402
+
+_PHASE_COLOURS = {
+    "stance": "#dddddd",
+    "hold": "#e8dcc8",
+    "penetration": "#d9b38c",
+    "flight": "#cfe3f7",
+}
+
+
+def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix or ".png",
+                               dir=target.parent or ".")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    return target
+
+
+def _shade_phases(ax: plt.Axes, plan: Plan) -> None:
+    starts = list(plan.phase_start_index) + [len(plan.time) - 1]
+    for name, a, b in zip(plan.phase_names, starts, starts[1:]):
+        ax.axvspan(plan.time[a] * 1e3, plan.time[b] * 1e3,
+                   color=_PHASE_COLOURS.get(name, "#eeeeee"), alpha=0.6, lw=0)
+
+
+def plot_plan(
+    plan: Plan, path: str | os.PathLike[str], *, simulation: SimulationResult | None = None
+) -> Path:
+    """Motor trajectory z_m - z_r with the command, and the predicted heights."""
+    t = np.asarray(plan.time) * 1e3
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for ax in (ax1, ax2, ax3):
+        _shade_phases(ax, plan)
+    extension = (np.asarray(plan.z_m) - np.asarray(plan.z_r)) * 1e3
+    ax1.plot(t, np.asarray(plan.z_d) * 1e3, "--", color="k", label="command $z_d$")
+    ax1.plot(t, extension, ".-", color="C0", label="planned $z_m - z_r$")
+    if simulation is not None:
+        ts = simulation.time_s * 1e3
+        ext = (simulation.state("z_m") - simulation.state("z_r")) * 1e3
+        ax1.plot(ts, ext, color="C3", lw=1, label="simulated $z_m - z_r$")
+    ax1.set_ylabel("actuator [mm]")
+    ax1.legend(loc="best", fontsize=8)
+    ax2.plot(t, np.asarray(plan.z_r) * 1e3, ".-", color="C1", label="rod $z_r$ (planned)")
+    ax2.plot(t, np.asarray(plan.z_f) * 1e3, ".-", color="C2", label="foot $z_f$ (planned)")
+    if simulation is not None:
+        rest = simulation.rest_state
+        ax2.plot(simulation.time_s * 1e3, (simulation.state("z_r") - rest[2]) * 1e3,
+                 color="C3", lw=1, label="rod (simulated)")
+    ax2.axhline(plan.target_apex_height_m * 1e3, color="k", lw=0.8, ls=":",
+                label=f"target {plan.target_apex_height_m * 1e3:.1f} mm")
+    ax2.set_ylabel("height [mm]")
+    ax2.legend(loc="best", fontsize=8)
+    ax3.plot(t, plan.motor_force, ".-", color="C0", label="motor force $F_m$")
+    ax3.plot(t, plan.ground_force, ".-", color="C2", label="ground force")
+    ax3.set_ylabel("force [N]")
+    ax3.set_xlabel("time [ms]")
+    ax3.legend(loc="best", fontsize=8)
+    fig.suptitle(
+        f"{plan.terrain}: target {plan.target_apex_height_m * 1e3:.1f} mm, predicted "
+        f"{plan.predicted_apex_height_m * 1e3:.2f} mm  (phases: {', '.join(plan.phase_names)})",
+        fontsize=10,
+    )
+    return _save(fig, path)
+
+
+def plot_sweep(plans_by_terrain: dict[str, Sequence[Plan]], path: str | os.PathLike[str]) -> Path:
+    """The strategies side by side (paper Fig. 6): z_m - z_r over time, coloured by height."""
+    terrains = list(plans_by_terrain)
+    fig, axes = plt.subplots(1, len(terrains), figsize=(6 * len(terrains), 4.5), squeeze=False,
+                             sharey=True)
+    all_heights = [p.target_apex_height_m for ps in plans_by_terrain.values() for p in ps]
+    lo, hi = (min(all_heights), max(all_heights)) if all_heights else (0.0, 1.0)
+    cmap = plt.get_cmap("viridis")
+    for ax, terrain in zip(axes[0], terrains):
+        for plan in plans_by_terrain[terrain]:
+            frac = 0.0 if hi == lo else (plan.target_apex_height_m - lo) / (hi - lo)
+            ext = (np.asarray(plan.z_m) - np.asarray(plan.z_r)) * 1e3
+            ax.plot(np.asarray(plan.time) * 1e3, ext, color=cmap(frac), lw=1.2,
+                    label=f"{plan.target_apex_height_m * 1e3:.0f} mm")
+        ax.set_title(f"{terrain}")
+        ax.set_xlabel("time [ms]")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("motor trajectory $z_m - z_r$ [mm]")
+    handles, labels = axes[0][-1].get_legend_handles_labels()
+    if len(labels) > 12:
+        keep = np.linspace(0, len(labels) - 1, 8).astype(int)
+        handles = [handles[i] for i in keep]
+        labels = [labels[i] for i in keep]
+    axes[0][-1].legend(handles, labels, fontsize=7, loc="best", title="target")
+    fig.suptitle("Planned strategies by target apex height", fontsize=11)
+    return _save(fig, path)
