@@ -1,0 +1,75 @@
+"""``terrain-jump bench``: benchmarks that print a table (or JSON)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from terrain_jump import nlp
+
+
+def _repeats(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"must be in [1, 1000], got {value}")
+    return value
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``bench plan``."""
+    bench = subparsers.add_parser(
+        "bench", help="benchmarks (planner speed and objectives)",
+        description="Benchmarks. Times are medians over repeats on this machine; compare "
+        "ratios within one run, not across machines.",
+    )
+    sub = bench.add_subparsers(dest="bench_command", metavar="BENCHMARK")
+    plan = sub.add_parser(
+        "plan", help="cold and warm solve times, iterations, objectives per terrain and target",
+        description="For every target of the paper's ranges (rigid 30-100 mm, poppy seeds "
+        "30-90 mm, 5 mm steps): IPOPT time from zeros (cold) and from the solution 5 mm "
+        "lower (warm), a whole verified plan, and the refusal time of an unreachable target.",
+    )
+    plan.add_argument("--terrain", action="append", dest="terrains", metavar="NAME",
+                      help="terrain to benchmark (repeatable; default: rigid and poppy_seeds)")
+    plan.add_argument("--repeats", type=_repeats, default=3, metavar="R",
+                      help="solves per target for the medians (default 3)")
+    plan.add_argument("--nodes", type=int, default=nlp.DEFAULT_NODES_PER_PHASE, metavar="N",
+                      help="nodes per phase (default 31)")
+    plan.add_argument("--no-plan", action="store_true",
+                      help="skip the whole-plan column (verify + correct), faster")
+    plan.add_argument("--params-dir", type=Path, default=None, metavar="DIR",
+                      help="directory with robot.yaml and terrains/")
+    plan.add_argument("--json", action="store_true", help="print one JSON object")
+    plan.set_defaults(func=run_bench_plan)
+    bench.set_defaults(func=lambda args: (bench.print_help(), 2)[1])
+
+
+def run_bench_plan(args: argparse.Namespace) -> int:
+    """Run the planner benchmark."""
+    from terrain_jump import bench_plan
+    from terrain_jump.params import default_params_dir, terrain_names
+
+    known = terrain_names(args.params_dir or default_params_dir())
+    terrains = args.terrains or ["rigid", "poppy_seeds"]
+    unknown = [t for t in terrains if t not in known]
+    if unknown:
+        print(f"terrain-jump: error: unknown terrain {unknown[0]!r}; known terrains: "
+              f"{', '.join(known)}", file=sys.stderr)
+        return 2
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    result = bench_plan.run(terrains=terrains, repeats=args.repeats, params_dir=args.params_dir,
+                            nodes=args.nodes, with_plan=not args.no_plan, progress=progress)
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(bench_plan.format_table(result))
+    return 0
