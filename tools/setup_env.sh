@@ -42,6 +42,16 @@ tree_hash() {
 stamp_ok() { [ -z "${SETUP_FORCE:-}" ] && [ -f "$STAMPS/$1" ] && [ "$(cat "$STAMPS/$1")" = "$2" ]; }
 stamp_set() { mkdir -p "$STAMPS"; printf '%s' "$2" > "$STAMPS/$1"; }
 
+# One set-up at a time in this tree (others may run make in it concurrently).
+mkdir -p "$STAMPS"
+if command -v flock >/dev/null; then
+  exec 9>"$STAMPS/.lock"
+  if ! flock -n 9; then
+    say "waiting for another set-up run in this tree to finish"
+    flock 9
+  fi
+fi
+
 # --- 0. the machine: CPython 3.11 (the ROS wheels are cp311), cmake, a C++ compiler
 PYTHON=${PYTHON:-python3}
 if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
@@ -62,9 +72,16 @@ fi
 
 # --- 1. the venv with exactly the pins of requirements.lock
 [ -f "$LOCK" ] || die "$LOCK is missing"
-if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
-  [ -e "$VENV" ] && { say "removing broken .venv"; rm -rf "$VENV"; }
-  rm -rf "$STAMPS"
+venv_ok() {
+  [ -x "$VENV/bin/python" ] &&
+    "$VENV/bin/python" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null &&
+    # a venv moved or copied from elsewhere has scripts pointing at the old place
+    { [ ! -f "$VENV/bin/pip" ] || case "$(head -n1 "$VENV/bin/pip")" in
+        "#!$VENV/bin/python"*) true ;; *) false ;; esac; }
+}
+if ! venv_ok; then
+  [ -e "$VENV" ] && { say "removing unusable .venv"; rm -rf "$VENV"; }
+  rm -f "$STAMPS"/deps "$STAMPS"/fix "$STAMPS"/core "$STAMPS"/colcon
   say "creating .venv ($("$PYTHON" -V 2>&1))"
   "$PYTHON" -m venv "$VENV" || die "'$PYTHON -m venv' failed (Debian's own python3: apt-get install python3-venv)"
 fi
