@@ -19,6 +19,8 @@ planner_node:
     default_time_limit_s: 2.0
     # Solution cache for warm starts. "" = ~/.cache/terrain_jump. Read-only.
     cache_dir: ""
-    # true: fill the solution cache in a background thread at start-up (a few
-    # minutes; requests pre-empt it and are served first). Read-only.
+    # true: fill the solution cache in a background thread at start-up (the
+    # reachable range of every terrain, then a solution every 5 mm; minutes the
+    # first time, kept in cache_dir). Requests are served between its solves.
+    # Read-only.
     prefill_cache: false

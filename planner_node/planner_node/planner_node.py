@@ -9,8 +9,9 @@ the node's parameter services or anything else it serves. The core planner
 solves one problem at a time: a request that arrives while another is being
 solved is answered at once with ``success: false`` and a message starting
 with ``busy:`` (call again when the first one has been answered). The cache
-prefill (parameter ``prefill_cache``) yields to requests: a request waits for
-the prefill's current solve to end, is served, and the prefill then resumes.
+prefill (parameter ``prefill_cache``) runs in a background thread; the core
+takes its solve lock per solve, so a request waits at most for the prefill's
+current solve and is served between two of them.
 
 Parameters (all declared with ranges; see params/planner_node.yaml):
 ``params_dir``, ``default_terrain``, ``default_nodes_per_phase``,
@@ -51,8 +52,6 @@ from terrain_jump import topics
 
 NODE_NAME = "planner_node"
 
-#: How long a request waits for the cache prefill to finish its current solve.
-PREFILL_YIELD_TIMEOUT_S = 30.0
 
 
 class StartupError(RuntimeError):
@@ -131,7 +130,7 @@ PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
         False,
         _descriptor(
             "true: fill the solution cache in a background thread at start-up; "
-            "requests pre-empt it.",
+            "requests are served between its solves.",
             ParameterType.PARAMETER_BOOL,
             read_only=True,
         ),
@@ -156,11 +155,8 @@ class PlannerNode(Node):
         self._argv = list(sys.argv if argv is None else argv)
         self._declare_parameters()
 
-        self._state_lock = threading.Lock()  # guards _active and _last_progress
-        self._solver_lock = threading.Lock()  # held while the core planner works
+        self._state_lock = threading.Lock()  # guards _active
         self._active: _Job | None = None
-        self._last_progress = ""
-        self._request_waiting = threading.Event()
         self._stopping = threading.Event()
         self._prefill_thread: threading.Thread | None = None
 
@@ -316,22 +312,7 @@ class PlannerNode(Node):
 
     def _plan(self, request: PlanJump.Request, description: str) -> PlanJump.Response:
         plan_request = self._make_request(request)
-        self._request_waiting.set()
-        try:
-            if not self._solver_lock.acquire(timeout=PREFILL_YIELD_TIMEOUT_S):
-                message = (
-                    f"busy: the solution-cache prefill did not yield within "
-                    f"{PREFILL_YIELD_TIMEOUT_S:.0f} s ({self._last_progress or 'no progress yet'})"
-                )
-                self.get_logger().warning(f"plan_jump {description}: {message}")
-                return conversions.plan_response(False, message, None)
-            try:
-                result = self._service.plan(plan_request)
-            finally:
-                self._solver_lock.release()
-        finally:
-            self._request_waiting.clear()
-
+        result = self._service.plan(plan_request)  # never raises for a bad request
         if not result.success or result.plan is None:
             self.get_logger().warning(f"plan_jump {description}: refused: {result.message}")
             return conversions.plan_response(False, result.message, None)
@@ -349,38 +330,20 @@ class PlannerNode(Node):
 
     # -- cache prefill -------------------------------------------------------
     def _prefill_progress(self, text: str) -> None:
-        with self._state_lock:
-            self._last_progress = text
         self.get_logger().info(f"prefill: {text}")
 
     def _prefill_loop(self) -> None:
         log = self.get_logger()
         log.info("prefill: filling the solution cache in the background")
-        while not self._stopping.is_set():
-            yielded = False
-
-            def should_stop() -> bool:
-                nonlocal yielded
-                if self._stopping.is_set() or self._request_waiting.is_set():
-                    yielded = True
-                return yielded
-
-            with self._solver_lock:
-                try:
-                    self._service.prefill_cache(
-                        progress=self._prefill_progress, should_stop=should_stop
-                    )
-                except Exception:
-                    log.error(f"prefill: failed, stopped:\n{traceback.format_exc()}")
-                    return
-            if not yielded:
-                log.info("prefill: done")
-                return
-            # A request is being served: resume once it has been answered.
-            while self._request_waiting.is_set() and not self._stopping.is_set():
-                time.sleep(0.05)
-            if not self._stopping.is_set():
-                log.info("prefill: resuming after a request")
+        try:
+            self._service.prefill_cache(
+                progress=self._prefill_progress, should_stop=self._stopping.is_set
+            )
+        except Exception:
+            log.error(f"prefill: failed, stopped:\n{traceback.format_exc()}")
+            return
+        if not self._stopping.is_set():
+            log.info("prefill: done")
 
     def stop(self) -> None:
         """Stop background work (the prefill) before the node is destroyed."""
