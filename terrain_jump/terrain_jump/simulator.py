@@ -331,17 +331,34 @@ def simulate(
         x_lo = x if j == 0 else xs[:, j - 1].copy()
         t_hi = float(grid_t[j])
         guard_index = int(np.argmax(fired[:, j]))
-        # bisection on the first guard that fired
+        # Locate the first guard that fired: Illinois (modified regula falsi) on the
+        # bracket [t_lo, t_hi]; superlinear, where bisection to 1e-10 s takes ~22
+        # integrator calls. Trial points stay tol/2 inside the bracket, so it shrinks
+        # to event_time_tol_s as bisection's would, and the event is still the first
+        # point found with the guard below 0.
         x_hi = xs[:, j].copy()
+        g_lo, g_hi = float(g_all[guard_index, j]), float(g_all[guard_index, j + 1])
+        margin = 0.5 * event_time_tol_s
+        retained = 0  # +1: t_lo moved last, -1: t_hi moved last
         while t_hi - t_lo > event_time_tol_s:
-            t_mid = 0.5 * (t_lo + t_hi)
-            p[0], p[1] = t_lo, t_mid
-            x_mid = np.array(fns.single(x0=x_lo, p=p)["xf"]).ravel()
-            g_mid = guard_values(fns, x_mid[:, None])[:, 0] + tols[:, 0]
-            if g_mid[guard_index] < 0.0:
-                t_hi, x_hi = t_mid, x_mid
+            if g_lo > g_hi:
+                t_new = t_hi - g_hi * (t_hi - t_lo) / (g_hi - g_lo)
+            else:  # degenerate weights (cannot happen for g_lo >= 0 > g_hi): halve
+                t_new = 0.5 * (t_lo + t_hi)
+            t_new = min(max(t_new, t_lo + margin), t_hi - margin)
+            p[0], p[1] = t_lo, t_new
+            x_new = np.array(fns.single(x0=x_lo, p=p)["xf"]).ravel()
+            g_new = float(guard_values(fns, x_new[:, None])[guard_index, 0] + tols[guard_index, 0])
+            if g_new < 0.0:
+                t_hi, x_hi, g_hi = t_new, x_new, g_new
+                if retained == -1:
+                    g_lo *= 0.5
+                retained = -1
             else:
-                t_lo, x_lo = t_mid, x_mid
+                t_lo, x_lo, g_lo = t_new, x_new, g_new
+                if retained == 1:
+                    g_hi *= 0.5
+                retained = 1
         t_event, x = t_hi, x_hi.copy()
         name, next_phase = _next_phase(params, phase, guard_index)
 
