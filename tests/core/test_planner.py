@@ -1,0 +1,185 @@
+"""The planner: NLP convergence, accuracy against the independent simulator, limits
+between nodes, the paper's control group, and refusals.
+
+The accuracy checks execute each plan's command (cubic Hermite through z_d,
+zdot_d, what the drive interpolates) in the forward simulator, which
+integrates the model to 1e-8 with an adaptive method: an independent
+integration of the physics, not the NLP's trapezoidal rule.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from terrain_jump import continuation, nlp
+from terrain_jump.errors import PlanningError
+from terrain_jump.params import default_params_dir, load_model_params
+from terrain_jump.planner import command_of_plan, plan_jump
+from terrain_jump.simulator import simulate
+
+PARAMS_DIR = default_params_dir()
+# The paper's tested ranges (section V), 5 mm steps.
+RIGID_TARGETS = [round(0.03 + 0.005 * k, 3) for k in range(15)]  # 30..100 mm
+POPPY_TARGETS = [round(0.03 + 0.005 * k, 3) for k in range(13)]  # 30..90 mm
+TARGETS = {"rigid": RIGID_TARGETS, "poppy_seeds": POPPY_TARGETS}
+
+
+@pytest.fixture(scope="module")
+def params():
+    return {name: load_model_params(name, PARAMS_DIR) for name in TARGETS}
+
+
+@pytest.fixture(scope="module")
+def sweeps(params):
+    """Each terrain's range planned by continuation (the sweep users run)."""
+    return {
+        name: continuation.sweep(params[name], TARGETS[name], time_limit_s=10.0)
+        for name in TARGETS
+    }
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", ["rigid", "poppy_seeds"])
+def test_cold_start_from_zeros_converges_for_every_target(params, terrain):
+    problem = nlp.get_nlp(params[terrain])
+    failures = []
+    for target in TARGETS[terrain]:
+        solution = problem.solve(target, time_limit_s=10.0)
+        hop = solution.states[2, -1] - solution.states[2, 0]
+        if not solution.success or abs(hop - target) > 1e-6:
+            failures.append((target, solution.status, hop))
+    assert not failures
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", ["rigid", "poppy_seeds"])
+def test_every_plan_hits_its_target_in_the_simulator_within_1_percent(params, sweeps, terrain):
+    misses = []
+    for entry in sweeps[terrain]:
+        assert entry.outcome.success, entry.outcome.message
+        plan = entry.outcome.plan
+        sim = simulate(params[terrain], command_of_plan(plan), saturate_current=False)
+        assert sim.left_ground, f"{entry.target_m}: {sim.message}"
+        error = (sim.hop_height_m - entry.target_m) / entry.target_m
+        if abs(error) > 0.01:
+            misses.append((entry.target_m, sim.hop_height_m))
+    assert not misses
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", ["rigid", "poppy_seeds"])
+def test_force_and_stroke_limits_hold_between_nodes(params, sweeps, terrain):
+    """Check the executed (resampled) trajectory, not only the NLP's nodes: the
+    simulator runs without the current limit so an excess would show."""
+    limits = params[terrain].limits
+    for entry in sweeps[terrain]:
+        plan = entry.outcome.plan
+        sim = simulate(params[terrain], command_of_plan(plan), saturate_current=False)
+        during = sim.time_s <= plan.apex_time_s
+        force = np.abs(sim.motor_force_n[during]).max()
+        stroke = np.abs(sim.state("z_m") - sim.state("z_r"))[during].max()
+        # 0.5 % allowance: the simulated trajectory differs from the plan by the
+        # trapezoidal error, which the NLP's 1 % margin covers.
+        assert force <= limits.max_motor_force_n * 1.005, (entry.target_m, force)
+        assert stroke <= limits.max_actuator_stroke_m * 1.005, (entry.target_m, stroke)
+        spring = (sim.state("z_r") - sim.state("z_f"))[during].min()
+        assert spring >= limits.min_rod_foot_distance_m * 0.995, (entry.target_m, spring)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", ["rigid", "poppy_seeds"])
+def test_continuation_objective_grows_smoothly_with_height(sweeps, terrain):
+    """Strategies morph smoothly: effort rises with height, with no jumps of a
+    factor (a jump means continuation fell into another family)."""
+    objectives = [e.outcome.plan.objective for e in sweeps[terrain]]
+    assert all(b > a for a, b in zip(objectives, objectives[1:])), objectives
+    ratios = [b / a for a, b in zip(objectives, objectives[1:])]
+    assert max(ratios) < 1.5, ratios
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target, at_most", [(0.06, 0.75), (0.09, 0.75)])
+def test_rigid_plans_fall_short_on_poppy_seeds(params, sweeps, target, at_most):
+    """The paper's control group (section V): rigid-ground plans run on grains
+    reach far less than asked (paper: 60 mm asked, 40 reached; 90 asked, 23)."""
+    entry = next(e for e in sweeps["rigid"] if math.isclose(e.target_m, target))
+    sim = simulate(params["poppy_seeds"], command_of_plan(entry.outcome.plan))
+    reached = sim.hop_height_m or 0.0
+    assert reached < at_most * target, reached
+
+
+def test_plan_carries_what_execution_and_analysis_need(params):
+    outcome = plan_jump(params["rigid"], 0.05)
+    assert outcome.success, outcome.message
+    plan = outcome.plan
+    plan.validate()
+    n = len(plan.time)
+    assert n == 2 * (nlp.DEFAULT_NODES_PER_PHASE - 1) + 1
+    assert plan.phase_names == ["stance", "flight"]
+    assert plan.phase_start_index == [0, nlp.DEFAULT_NODES_PER_PHASE - 1]
+    assert plan.time[0] == 0.0 and plan.z_d[0] == 0.0 and plan.zdot_d[0] == 0.0
+    assert plan.liftoff_time_s == plan.time[plan.phase_start_index[1]]
+    assert plan.apex_time_s == plan.time[-1]
+    assert abs(plan.predicted_apex_height_m - 0.05) <= 0.002 * 0.05
+    assert abs(plan.z_r[-1] - plan.z_r[0] - 0.05) < 0.002  # the NLP's own apex
+    assert plan.solver_status == "Solve_Succeeded" and plan.iterations > 0
+    assert plan.constraint_violation < 1e-5
+    assert "spring_stiffness_n_per_m: 2730.0" in plan.parameters_yaml
+    # The ground force at takeoff is 0 and the CoM velocity at the apex is 0.
+    assert abs(plan.ground_force[plan.phase_start_index[1]]) < 1e-6
+    r = params["rigid"].robot
+    p = r.motor_mass_kg * plan.zdot_m[-1] + r.rod_mass_kg * plan.zdot_r[-1] + (
+        r.foot_mass_kg * plan.zdot_f[-1])
+    assert abs(p) < 1e-6
+
+
+def test_warm_start_from_a_neighbour_converges_in_few_iterations(params):
+    problem = nlp.get_nlp(params["rigid"])
+    base = problem.solve(0.06)
+    warm = problem.solve(0.065, guess=(base.primal, base.lam_x, base.lam_g))
+    assert warm.success and warm.iterations < base.iterations
+
+
+def test_target_outside_the_reachable_range_is_refused_without_solving(params):
+    outcome = plan_jump(params["rigid"], 0.5, reachable=(0.005, 0.2))
+    assert not outcome.success
+    assert "outside the reachable range" in outcome.message
+    assert "5.0 to 200.0 mm" in outcome.message
+    assert outcome.solution is None and outcome.iterations == 0
+
+
+def test_ipopt_time_limit_is_reported_as_such(params):
+    outcome = plan_jump(params["poppy_seeds"], 0.06, time_limit_s=1e-3)
+    assert not outcome.success
+    assert "time limit" in outcome.message and "Maximum_WallTime_Exceeded" in outcome.message
+
+
+@pytest.mark.parametrize(
+    "target, match",
+    [
+        (float("nan"), "finite"),
+        (float("inf"), "finite"),
+        (0.0, "> 0"),
+        (-0.05, "> 0"),
+        ("0.05", "number"),
+        (True, "number"),
+    ],
+)
+def test_bad_targets_are_refused(params, target, match):
+    with pytest.raises(PlanningError, match=match):
+        plan_jump(params["rigid"], target)
+
+
+@pytest.mark.parametrize("nodes", [0, 4, 202, 31.5])
+def test_bad_node_counts_are_refused(params, nodes):
+    with pytest.raises(PlanningError, match="nodes per phase"):
+        plan_jump(params["rigid"], 0.05, nodes_per_phase=nodes)
+
+
+@pytest.mark.parametrize("limit", [0.0, -1.0, float("nan")])
+def test_bad_time_limits_are_refused(params, limit):
+    with pytest.raises(PlanningError, match="time limit"):
+        plan_jump(params["rigid"], 0.05, time_limit_s=limit)
