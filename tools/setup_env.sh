@@ -143,7 +143,8 @@ colcon_build() {
       --symlink-install \
       --event-handlers console_direct- console_stderr+ desktop_notification- status- \
       --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
-      -DPython3_FIND_VIRTUALENV=ONLY || exit 1
+      -DPython3_FIND_VIRTUALENV=ONLY \
+      2> >(grep -v "AMENT_PREFIX_PATH doesn't contain any 'local_setup" >&2) || exit 1
     # colcon succeeds on finding nothing: check that every package got installed
     for p in "${base_paths[@]}"; do
       p=$(basename "$p")
