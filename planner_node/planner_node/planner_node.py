@@ -322,9 +322,8 @@ class PlannerNode(Node):
         response = conversions.plan_response(True, result.message, plan)
         self._publisher.publish(response.plan)
         self.get_logger().info(
-            f"plan_jump {description}: {result.message} [plan {plan.id}, "
-            f"predicted apex {plan.predicted_apex_height_m:.4f} m, {plan.iterations} iterations, "
-            f"{plan.solve_time_s:.2f} s]"
+            f"plan_jump {description}: {result.message} [plan {plan.id}; "
+            f"{result.total_time_s:.2f} s in all, latched on {topics.JUMP_PLAN_TOPIC}]"
         )
         return response
 
