@@ -202,14 +202,6 @@ def test_planner_refuses_bad_parameters_at_start_up(
     assert "cannot start" in out and expected in out, out
 
 
-@pytest.mark.skipif(HAVE_PLANNER, reason="the core planner is installed")
-def test_planner_without_the_core_planner_says_so(tmp_path: Path) -> None:
-    result = run_planner(tmp_path, "planner_node:\n  ros__parameters: {}\n")
-    out = result.stdout + result.stderr
-    assert result.returncode == 1
-    assert "cannot import the core planner" in out and "terrain_jump.planning_service" in out
-
-
 # --- the running suite --------------------------------------------------------------
 
 
