@@ -335,3 +335,70 @@ def test_an_unbuilt_workspace_says_to_run_make_setup(
         workspace.ros_environment()
     with pytest.raises(workspace.WorkspaceNotBuiltError, match="make setup"):
         workspace.node_executable("planner_node", "planner_node")
+
+
+# --- the wheel fixes that make terrain_msgs buildable --------------------------
+
+
+def fake_wheel_prefix(tmp_path: Path) -> Path:
+    """A copy of the venv's ROS share/ metadata, as the wheels ship it (unfixed)."""
+    ws = workspace.find_workspace()
+    src, dst = ws.ros_prefix / "share", tmp_path / "prefix" / "share"
+    import sysconfig
+
+    import numpy
+
+    ours = f"{sysconfig.get_paths()['include']};{numpy.get_include()}"
+    theirs = (
+        "/opt/python/cp311-cp311/include/python3.11;"
+        "/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include"
+    )
+    for pattern in ("*/package.xml", "*/cmake/*Export.cmake"):
+        for f in src.glob(pattern):
+            out = dst / f.relative_to(src)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(f.read_text().replace(ours, theirs))
+    index = dst / "ament_index" / "resource_index" / "parent_prefix_path"
+    index.mkdir(parents=True)
+    (index / "rclpy").write_text("/opt/python/cp311-cp311")
+    return dst.parent
+
+
+def run_fix(prefix: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, str(REPO / "tools" / "fix_ros_wheels.py"), "--prefix", str(prefix)],
+        capture_output=True, text=True, timeout=60,
+    )
+
+
+def test_the_wheel_fix_is_idempotent_and_fails_loudly(tmp_path: Path) -> None:
+    prefix = fake_wheel_prefix(tmp_path)
+    export = prefix / "share/std_msgs/cmake/export_std_msgs__rosidl_generator_pyExport.cmake"
+    assert "/opt/python/cp311-cp311/include/python3.11" in export.read_text()
+    first = run_fix(prefix)
+    assert first.returncode == 0, first.stderr
+    assert "rewrote 0 Export.cmake" not in first.stdout, first.stdout
+    assert "/opt/python" not in export.read_text()
+    assert (prefix / "share/ament_index/resource_index/parent_prefix_path/rclpy").read_text() == (
+        str(prefix.resolve())
+    )
+    second = run_fix(prefix)
+    assert second.returncode == 0 and "rewrote 0 Export.cmake" in second.stdout, second.stdout
+    # a wheel built elsewhere: neither its known paths nor ours
+    export.write_text(export.read_text().replace("numpy/_core/include", "numpy/core/include"))
+    bad = run_fix(prefix)
+    assert bad.returncode == 1 and "std_msgs" in bad.stderr and "neither" in bad.stderr
+    export.write_text(export.read_text().replace("numpy/core/include", "numpy/_core/include"))
+    assert run_fix(prefix).returncode == 0
+    needed = "builtin_interfaces/cmake/export_builtin_interfaces__rosidl_generator_pyExport.cmake"
+    (prefix / "share" / needed).unlink()
+    missing = run_fix(prefix)
+    assert missing.returncode == 1 and "expected file missing" in missing.stderr, missing.stderr
+
+
+def test_the_wheel_fix_names_a_missing_ament_cmake_sub_package(tmp_path: Path) -> None:
+    prefix = fake_wheel_prefix(tmp_path)
+    (prefix / "share/ament_cmake_export_targets/package.xml").unlink()
+    out = run_fix(prefix)
+    assert out.returncode == 1
+    assert "ros-jazzy-ament-cmake-export-targets" in out.stderr, out.stderr

@@ -102,6 +102,7 @@ if ! stamp_ok deps "$DEPS_KEY"; then
   fi
   "$PY" tools/lockutil.py check "$LOCK" || die ".venv does not match requirements.lock"
   stamp_set deps "$DEPS_KEY"
+  rm -f "$STAMPS/fix"  # pip may have put back original wheel files: fix them again
 fi
 
 # --- 2. wheel fixes
