@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -128,7 +129,7 @@ def _command_expression(
     t: ca.SX, breaks: ca.SX, coefficients: ca.SX
 ) -> tuple[ca.SX, ca.SX, ca.SX]:
     """z_d, zdot_d, zddot_d of a window of cubic pieces (piece k on [b_k, b_k+1))."""
-    z = zd = zdd = 0
+    z = zd = zdd = ca.SX(0.0)
     for k in range(WINDOW_INTERVALS):
         inside = (t >= breaks[k]) * (t < breaks[k + 1])
         s = t - breaks[k]
@@ -184,7 +185,7 @@ def _phase_functions(
     z_d, zdot_d, zddot_d = _command_expression(t, breaks, coefficients)
     xdot, _ = model.phase_dynamics(params, phase, x, z_d, zdot_d, zddot_d, saturate=saturate)
     dae = {"x": x, "p": p, "t": tau, "ode": (t_b - t_a) * ca.vertcat(*xdot)}
-    opts = {
+    opts: dict[str, Any] = {
         "abstol": atol,
         "reltol": rtol,
         "linear_multistep_method": "adams",
@@ -226,7 +227,9 @@ class _Windows:
 
     def parameters(self, t: float) -> tuple[FloatArray, float]:
         """Parameters of the window starting at the piece that contains t; and its end."""
-        k0 = int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.starts) - 1))
+        k0 = int(
+            np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.starts) - 1)
+        )
         k1 = min(k0 + WINDOW_INTERVALS, len(self.starts))
         n = k1 - k0
         breaks = np.full(WINDOW_INTERVALS + 1, _BIG_TIME_S)
