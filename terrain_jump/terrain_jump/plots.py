@@ -25,6 +25,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
+from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:  # pragma: no cover
     from terrain_jump.simulator import SimulationResult
@@ -39,7 +40,7 @@ PHASE_COLOURS: dict[str, str] = {
 _FALLBACK_COLOUR = "#eeeeee"
 
 
-def phase_spans(time_s: Sequence[float], phases: Sequence[str]) -> list[tuple[str, float, float]]:
+def phase_spans(time_s: ArrayLike, phases: Sequence[str]) -> list[tuple[str, float, float]]:
     """Contiguous runs of one phase as (phase, t_start, t_end).
 
     A run ends where the next one starts (at the phase-change sample), so the
@@ -61,7 +62,7 @@ def phase_spans(time_s: Sequence[float], phases: Sequence[str]) -> list[tuple[st
 
 
 def shade_phases(
-    ax: Axes, time_s: Sequence[float], phases: Sequence[str], *, scale: float = 1.0
+    ax: Axes, time_s: ArrayLike, phases: Sequence[str], *, scale: float = 1.0
 ) -> list[str]:
     """Shade each phase's time span on ``ax``; returns the phases drawn, in order of appearance.
 
@@ -133,7 +134,7 @@ def draw_simulation(
     axes = fig.subplots(3, 1, sharex=True)
     for ax in axes:
         shown = shade_phases(ax, result.time_s, result.phase, scale=ms)
-        for name, when in (("liftoff", result.liftoff_time_s), ("apex", result.apex_time_s)):
+        for when in (result.liftoff_time_s, result.apex_time_s):
             if when is not None:
                 ax.axvline(when * ms, color="k", ls="--", lw=0.8, zorder=1)
         ax.grid(True, alpha=0.3)

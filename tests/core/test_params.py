@@ -322,7 +322,8 @@ def test_granular_profile_needs_its_section(params_dir: Path) -> None:
 def test_name_must_match_file(params_dir: Path) -> None:
     edit_yaml(params_dir / "terrains" / "rigid.yaml",
               lambda d: d["terrain"].update(name="concrete"))
-    with pytest.raises(ParameterError, match="'name' is 'concrete', but the file is named 'rigid'"):
+    with pytest.raises(ParameterError,
+                       match="'name' is 'concrete', but the file is named 'rigid'"):
         load_model_params("rigid", params_dir)
     assert load_terrain_file(params_dir / "terrains" / "rigid.yaml").name == "concrete"
 
@@ -347,7 +348,8 @@ def test_scaled_multiplies_and_leaves_original(grains: ModelParams) -> None:
                             "drive.position_gain_per_s": 2.0})
     assert scaled.terrain.added_mass.drag_factor == pytest.approx(17.2 * 1.5)
     assert scaled.robot.spring_stiffness_n_per_m == pytest.approx(2730.0 * 0.9)
-    assert scaled.drive.position_gain_per_s == pytest.approx(2.0 * grains.drive.position_gain_per_s)
+    assert scaled.drive.position_gain_per_s == pytest.approx(
+        2.0 * grains.drive.position_gain_per_s)
     assert scaled.robot.motor_mass_kg == grains.robot.motor_mass_kg
     assert grains.terrain.added_mass.drag_factor == 17.2  # frozen original unchanged
     assert scaled.fingerprint() != grains.fingerprint()
@@ -373,7 +375,8 @@ def test_scaled_refuses_bad_requests(grains: ModelParams, factors: dict[str, Any
 
 def test_cannot_scale_granular_parameters_of_rigid_terrain() -> None:
     rigid = load_model_params("rigid", REPO_PARAMS)
-    with pytest.raises(ParameterError, match="cannot scale unknown parameter 'terrain.drag_factor'"):
+    with pytest.raises(ParameterError,
+                       match="cannot scale unknown parameter 'terrain.drag_factor'"):
         rigid.scaled({"terrain.drag_factor": 2.0})
 
 

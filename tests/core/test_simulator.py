@@ -196,7 +196,7 @@ RAMP_BLEND_S = 0.2
 
 
 def ramp_command(duration_s: float = 1.2) -> HermiteCommand:
-    """z_d ramps at RAMP_SPEED; the speed rises smoothly over RAMP_BLEND_S (no jolt to the body)."""
+    """z_d ramps at RAMP_SPEED, its speed rising smoothly over RAMP_BLEND_S (no jolt)."""
     a, tb = RAMP_SPEED, RAMP_BLEND_S
 
     def position(t: np.ndarray) -> np.ndarray:
