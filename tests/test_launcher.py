@@ -395,6 +395,31 @@ def test_launcher_escalates_to_sigterm_for_a_node_that_ignores_sigint(
     assert "all nodes stopped, not all cleanly" in out
 
 
+def test_launcher_stops_all_nodes_on_sigterm_too(launch, tmp_path: Path) -> None:
+    a = write_params(tmp_path / "a.yaml", "first")
+    b = write_params(tmp_path / "b.yaml", "second")
+    lp = launch([f"first:{a}", f"second:{b}"])
+    lp.wait_for_log("first", "ready:")
+    lp.wait_for_log("second", "ready:")
+    lp.proc.send_signal(signal.SIGTERM)
+    assert lp.wait() == 0, lp.output
+    assert "SIGTERM received: stopping all nodes" in lp.output
+    assert "  first: stopped\n" in lp.output and "  second: stopped\n" in lp.output
+
+
+def test_a_second_ctrl_c_skips_the_wait_for_a_stubborn_node(launch, tmp_path: Path) -> None:
+    a = write_params(tmp_path / "a.yaml", "stubborn")
+    lp = launch([f"stubborn:{a}:ignore_sigint:=true"], sigint_timeout_s=60.0)
+    lp.wait_for_log("stubborn", "ready:")
+    t0 = time.monotonic()
+    lp.proc.send_signal(signal.SIGINT)
+    time.sleep(1.0)
+    lp.proc.send_signal(signal.SIGINT)
+    assert lp.wait() == 1, lp.output
+    assert time.monotonic() - t0 < 20.0, "the second Ctrl-C did not hurry the stop"
+    assert "still running: stubborn; sending SIGTERM" in lp.output
+
+
 def test_nodes_do_not_outlive_a_killed_launcher(launch, tmp_path: Path) -> None:
     a = write_params(tmp_path / "a.yaml", "orphan")
     lp = launch([f"orphan:{a}"])
