@@ -41,6 +41,8 @@ _tj_prepend CMAKE_PREFIX_PATH "$VIRTUAL_ENV"
 for _tj_lib in "$VIRTUAL_ENV"/lib/python3.11/site-packages/ros_*.libs "$VIRTUAL_ENV/lib"; do
   [ -d "$_tj_lib" ] && _tj_prepend LD_LIBRARY_PATH "$_tj_lib"
 done
+# colcon's setup scripts use unset variables: no `set -u` while they run.
+case $- in *u*) _tj_nounset=1; set +u ;; *) _tj_nounset= ;; esac
 if [ -n "${ZSH_VERSION:-}" ]; then
   # shellcheck disable=SC1091
   . "$_tj_root/ros2_ws/install/setup.zsh"
@@ -48,6 +50,7 @@ else
   # shellcheck disable=SC1091
   . "$_tj_root/ros2_ws/install/setup.bash"
 fi
+[ -n "$_tj_nounset" ] && set -u
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-unset _tj_root _tj_lib
+unset _tj_root _tj_lib _tj_nounset
 unset -f _tj_prepend
