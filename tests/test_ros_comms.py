@@ -237,20 +237,27 @@ def run_goal_to_completion(node: Any, suffix: str) -> None:
     try:
         assert client.wait_for_server(timeout_sec=20.0), "ExecuteJump server not discovered"
         feedback: list[Any] = []
+        n = 25
         handle = wait_for(
-            client.send_goal_async(goal_with_samples(12), feedback_callback=feedback.append),
+            client.send_goal_async(goal_with_samples(n), feedback_callback=feedback.append),
             20.0,
             "the goal to be accepted",
         )
         assert handle.accepted
         outcome = wait_for(handle.get_result_async(), 30.0, "the result")
         assert outcome.status == GoalStatus.STATUS_SUCCEEDED
-        assert outcome.result.success and outcome.result.samples_sent == 12
-        assert outcome.result.message == "streamed 12 samples"
-        # feedback arrives in order while the goal runs (the last may overtake the result)
-        wait_until(lambda: len(feedback) >= 10, 5.0, "the feedback messages")
+        assert outcome.result.success and outcome.result.samples_sent == n
+        assert outcome.result.message == f"streamed {n} samples"
+        # Feedback arrives in order while the goal runs; the first ones may go out
+        # before DDS has matched the feedback topic, the last may follow the result.
+        wait_until(
+            lambda: bool(feedback) and feedback[-1].feedback.samples_sent == n,
+            5.0,
+            "the last feedback message",
+        )
         counts = [f.feedback.samples_sent for f in feedback]
-        assert counts == sorted(counts) and counts[0] >= 1
+        assert counts == sorted(set(counts)) and len(counts) >= n // 2, counts
+        assert feedback[-1].feedback.progress == pytest.approx(1.0)
         assert all(0.0 < f.feedback.progress <= 1.0 for f in feedback)
     finally:
         client.destroy()
