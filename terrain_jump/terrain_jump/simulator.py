@@ -402,6 +402,18 @@ def simulate(
         phases.append(next_phase)
         events.append(SimulationEvent(t_event, name, phase, next_phase))
         phase, t = next_phase, t_event
+        # A foot that comes to rest (foot stopped, rigid landing) with the spring
+        # already pulling it up harder than its weight takes off at once (DESIGN.md:
+        # ddot = 0 and tension beyond m_f g); the liftoff guard only fires on a
+        # crossing, so it is checked on entry. Otherwise the ground would hold the
+        # foot down.
+        if phase in model.FOOT_FIXED_PHASES and (
+            float(model.ground_load(params, x)) + _FORCE_TOL_N < 0.0
+        ):
+            floor = float(x[4])
+            liftoff = t
+            events.append(SimulationEvent(t, "liftoff", phase, "flight"))
+            phases[-1] = phase = "flight"
         if len(events) >= max_events:
             message = f"stopped after {max_events} phase changes (chattering contact?)"
             break
