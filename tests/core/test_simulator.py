@@ -385,3 +385,29 @@ def test_result_series_are_consistent(jump: SimulationResult) -> None:
     assert np.all(np.diff(jump.time_s) >= 0.0)
     for event in jump.events:
         assert jump.time_s[0] <= event.time_s <= jump.time_s[-1]
+
+
+@pytest.mark.parametrize(
+    ("amplitude", "frequency", "cycles"),
+    [(0.020, 10.0, 1.0), (0.025, 20.0, 1.0), (0.025, 10.0, 1.5), (0.015, 15.0, 2.0),
+     (0.027, 25.0, 1.0)],
+)
+def test_ground_never_pulls_the_foot(terrain: str, amplitude: float, frequency: float,
+                                     cycles: float) -> None:
+    """While the foot stands (rigid stance, or held by the grains), F_s + m_f g >= 0.
+
+    The paper's contact condition (section II-A) and DESIGN.md's takeoff rule:
+    neither the floor nor the grains can hold the foot down against a spring
+    in tension, so a foot-fixed sample with a negative load is a missed
+    liftoff. Computed here from the sampled states with eq 4.
+    """
+    p = params_for(terrain)
+    command = HermiteCommand.sine(amplitude_m=amplitude, frequency_hz=frequency, cycles=cycles)
+    result = simulate(p, command)
+    fixed = np.array([ph in ("stance", "hold") for ph in result.phase])
+    z_r, zd_r, z_f = result.states[2], result.states[3], result.states[4]
+    load = K_S * (z_f - z_r + p.robot.spring_rest_length_m) - \
+        p.robot.spring_damping_n_s_per_m * zd_r + M_F * G
+    assert np.min(load[fixed]) >= -1e-4, (
+        f"foot held down with load {np.min(load[fixed]):.3f} N at "
+        f"t = {result.time_s[fixed][np.argmin(load[fixed])]:.4f} s")
