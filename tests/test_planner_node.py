@@ -191,6 +191,8 @@ def run_planner(tmp_path: Path, yaml_text: str) -> subprocess.CompletedProcess[s
         ("default_time_limit_s: 0.0", "default_time_limit_s"),
         ("default_nodes_per_phase: 31.5", "default_nodes_per_phase"),
         ("default_terain: rigid", "unknown parameter(s) default_terain in"),
+        ("default_terrain: moon_dust", "'moon_dust' is not in"),
+        ("params_dir: /nonexistent/params", "params_dir '/nonexistent/params' is not a directory"),
     ],
 )
 def test_planner_refuses_bad_parameters_at_start_up(
