@@ -101,6 +101,8 @@ if ! stamp_ok deps "$DEPS_KEY"; then
     "$PY" -m pip uninstall -q -y $extras
   fi
   "$PY" tools/lockutil.py check "$LOCK" || die ".venv does not match requirements.lock"
+  "$PY" -m pip check >/dev/null || { "$PY" -m pip check >&2 || true;
+    die "requirements.lock is incomplete or inconsistent (pip check above): run \`make lock\`"; }
   stamp_set deps "$DEPS_KEY"
   rm -f "$STAMPS/fix"  # pip may have put back original wheel files: fix them again
 fi
