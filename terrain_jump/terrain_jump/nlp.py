@@ -154,6 +154,9 @@ class JumpNLP:
         ubg: list[float] = []
         g_scale: list[float] = []
 
+        force_rows: list[int] = []
+        stroke_rows: list[int] = []
+
         def add(expr: Any, lo: float, hi: float, scale: float = 1.0) -> None:
             g.append(expr / scale)
             lbg.append(lo / scale)
@@ -222,7 +225,9 @@ class JumpNLP:
                 _, mid_forces = model.phase_dynamics(
                     p, phase, x_mid, z_mid, zd_mid, zdd_mid, saturate=False
                 )
+                force_rows.append(len(g))
                 add(mid_forces.motor, -force_limit, force_limit, 10.0)
+                stroke_rows.append(len(g))
                 add(x_mid[0] - x_mid[2], -stroke_limit, stroke_limit, 0.01)
                 ra = xs[a][1] - xs[a][3]
                 rb = xs[b][1] - xs[b][3]
@@ -234,7 +239,9 @@ class JumpNLP:
                 _, forces = dynamics(j, phase)
                 first, last = j == j0, j == j0 + self.n - 1
                 # task limits (footnote 3)
+                force_rows.append(len(g))
                 add(forces.motor, -force_limit, force_limit, 10.0)
+                stroke_rows.append(len(g))
                 add(x[0] - x[2], -stroke_limit, stroke_limit, 0.01)
                 add(x[2] - x[4], lim.min_rod_foot_distance_m, math.inf, 0.01)
                 load = model.ground_load(p, x)
@@ -278,6 +285,8 @@ class JumpNLP:
         self.lbw, self.ubw = lbw, ubw
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.g_scale = np.array(g_scale)
+        self.force_rows = np.array(force_rows)
+        self.stroke_rows = np.array(stroke_rows)
         nlp = {"x": w, "p": target, "f": objective, "g": ca.vertcat(*g)}
         self._nlp = nlp
         # Unscaled outputs at every node, for the plan.
@@ -327,6 +336,15 @@ class JumpNLP:
             self._solvers[key] = ca.nlpsol("jump", "ipopt", self._nlp, opts)
         return self._solvers[key]
 
+    def _scaled_bounds(self, bounds: FloatArray, limit_scale: tuple[float, float]) -> FloatArray:
+        force_scale, stroke_scale = limit_scale
+        if force_scale == 1.0 and stroke_scale == 1.0:
+            return bounds
+        out = bounds.copy()
+        out[self.force_rows] *= force_scale
+        out[self.stroke_rows] *= stroke_scale
+        return out
+
     def zero_guess(self) -> FloatArray:
         """The paper's cold start: every state and command at zero (here: at rest), with
         non-zero phase durations."""
@@ -344,16 +362,22 @@ class JumpNLP:
         guess: tuple[FloatArray, FloatArray, FloatArray] | None = None,
         max_iter: int = 1000,
         time_limit_s: float = 5.0,
+        limit_scale: tuple[float, float] = (1.0, 1.0),
     ) -> NLPSolution:
-        """Solve for one hop height; ``guess`` = (primal, lam_x, lam_g) warm-starts IPOPT."""
+        """Solve for one hop height; ``guess`` = (primal, lam_x, lam_g) warm-starts IPOPT.
+
+        ``limit_scale`` = (force, stroke) factors (<= 1) tightening the force and
+        stroke limits of this solve (the planner's correction when the executed
+        trajectory overshoots a limit between nodes).
+        """
         warm = guess is not None
         solver = self.solver(warm=warm, max_iter=max_iter, time_limit_s=time_limit_s)
         args: dict[str, Any] = {
             "p": target_height_m,
             "lbx": self.lbw,
             "ubx": self.ubw,
-            "lbg": self.lbg,
-            "ubg": self.ubg,
+            "lbg": self._scaled_bounds(self.lbg, limit_scale),
+            "ubg": self._scaled_bounds(self.ubg, limit_scale),
         }
         if guess is None:
             args["x0"] = self.zero_guess()

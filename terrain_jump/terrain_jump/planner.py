@@ -10,7 +10,9 @@
    integrated to 1e-8 instead of by the trapezoidal rule) and, if the hop
    misses the target by more than ``VERIFY_TOLERANCE``, re-solves warm with
    the NLP's target shifted by the miss: the trapezoidal rule at 31 nodes per
-   phase is off by 1-3 % in hop height, which this removes;
+   phase is off by 1-3 % in hop height, which this removes. The same check
+   looks at the force and stroke between nodes (the executed trajectory, with
+   no current limit) and tightens the NLP's limits by any overshoot;
 4. returns a :class:`terrain_jump.plan.Plan` with the predicted states,
    forces, solver statistics and the parameter set used.
 """
@@ -35,6 +37,7 @@ VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcti
 MAX_CORRECTIONS = 3
 VERIFY_RTOL = 1e-8
 MIN_NODES, MAX_NODES = 5, 201
+LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
 
 Guess = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -78,6 +81,17 @@ def check_target(target_apex_height_m: float) -> None:
         raise PlanningError(
             f"target apex height must be > 0 m, got {target_apex_height_m!r} m"
         )
+
+
+def _limit_excess(
+    params: ModelParams, simulation: SimulationResult, solution: nlp.NLPSolution
+) -> tuple[float, float]:
+    """Peak |F_m| and |z_m - z_r| of the executed plan (up to its apex), over the limits."""
+    during = simulation.time_s <= solution.time_s[-1]
+    force = float(np.max(np.abs(simulation.motor_force_n[during])))
+    stroke = float(np.max(np.abs(simulation.state("z_m") - simulation.state("z_r"))[during]))
+    return (force / params.limits.max_motor_force_n,
+            stroke / params.limits.max_actuator_stroke_m)
 
 
 def _command_of(solution: nlp.NLPSolution) -> HermiteCommand:
@@ -131,6 +145,7 @@ def plan_jump(
     corrections = 0
     simulation: SimulationResult | None = None
     current_guess = guess
+    limit_scale = (1.0, 1.0)
     solution: nlp.NLPSolution | None = None
     while True:
         remaining = time_limit_s - total_solve
@@ -149,7 +164,8 @@ def plan_jump(
         # IPOPT's own wall-time limit applies to each solve (solvers are built per
         # limit, so the limit is the request's, not what remains of it).
         solution = problem.solve(
-            nlp_target, guess=current_guess, max_iter=max_iter, time_limit_s=time_limit_s
+            nlp_target, guess=current_guess, max_iter=max_iter, time_limit_s=time_limit_s,
+            limit_scale=limit_scale,
         )
         # IPOPT's time only; building a solver on first use is reported apart.
         timings[f"solve_{corrections}"] = solution.solve_time_s
@@ -177,20 +193,26 @@ def plan_jump(
         if not verify:
             break
         t0 = time.perf_counter()
-        simulation = simulate(params, _command_of(solution), rtol=VERIFY_RTOL)
+        # Without the current limit, so a force beyond it between nodes shows.
+        simulation = simulate(params, _command_of(solution), rtol=VERIFY_RTOL,
+                              saturate_current=False)
         timings[f"verify_{corrections}"] = time.perf_counter() - t0
         hop = simulation.hop_height_m
         if hop is None:
             miss = -target_apex_height_m
         else:
             miss = hop - target_apex_height_m
-        if abs(miss) <= VERIFY_TOLERANCE * target_apex_height_m:
+        force_excess, stroke_excess = _limit_excess(params, simulation, solution)
+        if (abs(miss) <= VERIFY_TOLERANCE * target_apex_height_m
+                and force_excess <= 1.0 and stroke_excess <= 1.0):
             break
         if corrections >= MAX_CORRECTIONS or hop is None:
             return PlanOutcome(
                 False,
                 f"the plan for {target_apex_height_m * 1e3:.1f} mm on {terrain} reaches "
-                f"{(hop or 0.0) * 1e3:.2f} mm in simulation after {corrections} corrections",
+                f"{(hop or 0.0) * 1e3:.2f} mm in simulation after {corrections} corrections"
+                f" (peak force {force_excess * params.limits.max_motor_force_n:.1f} N, "
+                f"stroke {stroke_excess * params.limits.max_actuator_stroke_m * 1e3:.1f} mm)",
                 solution=solution,
                 simulation=simulation,
                 total_time_s=time.perf_counter() - start,
@@ -200,6 +222,10 @@ def plan_jump(
                 timings=timings,
             )
         nlp_target -= miss
+        if force_excess > 1.0:
+            limit_scale = (limit_scale[0] / force_excess * LIMIT_BACKOFF, limit_scale[1])
+        if stroke_excess > 1.0:
+            limit_scale = (limit_scale[0], limit_scale[1] / stroke_excess * LIMIT_BACKOFF)
         corrections += 1
         current_guess = (solution.primal, solution.lam_x, solution.lam_g)
 
