@@ -296,3 +296,41 @@ def test_subprocess_exit_codes(tmp_path: Path) -> None:
     assert bad.stderr.strip() == ("terrain-jump simulate: error: --command: missing frequency "
                                   "in 'sine:amplitude=1'")
     assert bad.stdout == ""
+
+
+# --- plots.py (the reusable figure functions behind --plot) -------------------------------
+
+
+def test_phase_spans_tile_the_time_axis() -> None:
+    from terrain_jump.plots import phase_spans
+
+    t = [0.0, 0.1, 0.2, 0.2, 0.3, 0.4]
+    phases = ["hold", "hold", "hold", "penetration", "penetration", "flight"]
+    assert phase_spans(t, phases) == [("hold", 0.0, 0.2), ("penetration", 0.2, 0.4),
+                                      ("flight", 0.4, 0.4)]
+    assert phase_spans([], []) == []
+    with pytest.raises(ValueError, match="3 times but 2 phase labels"):
+        phase_spans([0.0, 1.0, 2.0], ["a", "b"])
+
+
+def test_plot_functions_write_files(tmp_path: Path, direct_rigid) -> None:
+    from terrain_jump.plots import plot_comparison, plot_simulation
+
+    grains = simulate(load_model_params("poppy_seeds"), sine_command())
+    one = plot_simulation(grains, tmp_path / "one.png", title="grains",
+                          motor_force_limit_n=46.0)
+    both = plot_comparison([direct_rigid, grains], ["rigid", "poppy seeds"],
+                           tmp_path / "both.svg", title="terrains")
+    assert one.read_bytes().startswith(PNG_MAGIC)
+    assert both.read_text().lstrip().startswith("<?xml")
+    with pytest.raises(ValueError, match="2 results but 1 labels"):
+        plot_comparison([direct_rigid, grains], ["rigid"], tmp_path / "x.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["both.svg", "one.png"]
+
+
+def test_failed_save_leaves_nothing(tmp_path: Path, direct_rigid) -> None:
+    from terrain_jump.plots import plot_simulation
+
+    with pytest.raises(ValueError):  # matplotlib: unsupported format
+        plot_simulation(direct_rigid, tmp_path / "out.xyz")
+    assert list(tmp_path.iterdir()) == []
