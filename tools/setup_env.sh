@@ -20,8 +20,12 @@ VENV="$ROOT/.venv"
 STAMPS="$ROOT/.setup-stamps"
 WS="$ROOT/ros2_ws"
 LOCK="$ROOT/requirements.lock"
-# ROS packages of the repo built in ros2_ws (a missing one is skipped).
-ROS_PACKAGES=(terrain_msgs planner_node executor_node observer_node)
+# ROS packages of the repo built in ros2_ws: every top-level directory with a
+# package.xml (terrain_msgs, planner_node, executor_node, observer_node, ...).
+ROS_PACKAGES=()
+for _manifest in "$ROOT"/*/package.xml; do
+  [ -f "$_manifest" ] && ROS_PACKAGES+=("$(basename "$(dirname "$_manifest")")")
+done
 T0=$(date +%s)
 
 say() { echo "[setup] $*"; }
@@ -125,11 +129,9 @@ if ! stamp_ok core "$CORE_KEY" || [ ! -x "$VENV/bin/terrain-jump" ]; then
 fi
 
 # --- 4. colcon build of ros2_ws
+[ ${#ROS_PACKAGES[@]} -gt 0 ] || die "no ROS package (*/package.xml) found in $ROOT"
 base_paths=()
-for pkg in "${ROS_PACKAGES[@]}"; do
-  [ -f "$pkg/package.xml" ] && base_paths+=("../$pkg")
-done
-[ ${#base_paths[@]} -gt 0 ] || die "no ROS package found (${ROS_PACKAGES[*]})"
+for pkg in "${ROS_PACKAGES[@]}"; do base_paths+=("../$pkg"); done
 COLCON_KEY="$FIX_KEY-$(sha tools/setup_env.sh)-$(tree_hash "${ROS_PACKAGES[@]}")"
 colcon_build() {
   # (called as `if ! colcon_build`, where set -e is off: every step checks itself)
@@ -149,8 +151,8 @@ colcon_build() {
       -DPython3_FIND_VIRTUALENV=ONLY \
       2> >(grep -v "AMENT_PREFIX_PATH doesn't contain any 'local_setup" >&2) || exit 1
     # colcon succeeds on finding nothing: check that every package got installed
-    for p in "${base_paths[@]}"; do
-      p=$(basename "$p")
+    for d in "${base_paths[@]}"; do
+      p=$(sed -n 's:.*<name>[[:space:]]*\([^<[:space:]]*\)[[:space:]]*</name>.*:\1:p' "$d/package.xml" | head -n1)
       if [ ! -f "install/$p/share/$p/package.xml" ]; then
         echo "[setup] colcon did not install $p (ros2_ws/install/$p)" >&2
         exit 1
