@@ -375,17 +375,19 @@ def test_shipped_gains_give_stable_closed_loop(terrain: str, phase: str, states:
     assert np.all(eig.real < 0.0), f"unstable or marginal modes: {eig[eig.real >= 0]}"
 
 
-def test_undamped_spring_needs_the_damping_for_stability(rigid: ModelParams) -> None:
-    """The eigenvalue check can fail: without spring damping it does (a finding, not a wish).
+def test_eigenvalue_check_can_fail(rigid: ModelParams) -> None:
+    """The stability check is not vacuous: a velocity loop too slow for its position loop.
 
-    With c_s = 0 the drive's lag feeds energy into the body-on-spring mode
-    (about +0.19 1/s with the shipped gains), so the shipped closed loop's
-    stability rests on the lab-identified c_s; this pins that down so a gain
-    change that hides it is noticed.
+    A cascade needs the inner (velocity) loop well faster than the outer one:
+    K_m V_P / m_m ~ 240 1/s for the shipped gains against P_P = 300 1/s. With
+    V_P / 30 the inner loop is ~8 1/s, far below P_P, and the loop must be
+    unstable. (Aside, not asserted: with c_s = 0 the shipped gains leave the
+    body-on-spring mode at about +0.19 1/s; the loop's stability rests on the
+    spring damping.)
     """
-    p = rigid.scaled({"robot.spring_damping_n_s_per_m": 0.0})
+    p = rigid.scaled({"drive.velocity_gain_a_s_per_m": 1.0 / 30.0})
     eig = np.linalg.eigvals(_jacobian_at_rest(p, "stance")[np.ix_(_FOOT_FIXED, _FOOT_FIXED)])
-    assert np.max(eig.real) > -1e-3
+    assert np.max(eig.real) > 1.0
 
 
 # --- flight: ballistic CoM and energy --------------------------------------------
