@@ -379,9 +379,9 @@ def test_eigenvalue_check_can_fail(rigid: ModelParams) -> None:
     """The stability check is not vacuous: a velocity loop too slow for its position loop.
 
     A cascade needs the inner (velocity) loop well faster than the outer one:
-    K_m V_P / m_m ~ 240 1/s for the shipped gains against P_P = 300 1/s. With
-    V_P / 30 the inner loop is ~8 1/s, far below P_P, and the loop must be
-    unstable. (Aside, not asserted: with c_s = 0 the shipped gains leave the
+    the extension's velocity loop runs at K_m V_P (1/m_m + 1/m_r) ~ 1600 1/s
+    for the shipped gains against P_P = 300 1/s. With V_P / 30 it is ~54 1/s,
+    far below P_P, and the loop must be unstable. (Aside, not asserted: with c_s = 0 the shipped gains leave the
     body-on-spring mode at about +0.19 1/s; the loop's stability rests on the
     spring damping.)
     """
