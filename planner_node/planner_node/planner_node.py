@@ -54,6 +54,12 @@ NODE_NAME = "planner_node"
 
 
 
+def _console(name: str, text: str) -> None:
+    """An INFO line on stderr in rcutils' format, for when the context is shut
+    down (rclpy's SIGINT handler does that first) and logging to /rosout fails."""
+    print(f"[INFO] [{time.time():.9f}] [{name}]: {text}", file=sys.stderr, flush=True)
+
+
 class StartupError(RuntimeError):
     """The node cannot start; the message says why and what to do."""
 
@@ -329,7 +335,13 @@ class PlannerNode(Node):
 
     # -- cache prefill -------------------------------------------------------
     def _prefill_progress(self, text: str) -> None:
-        self.get_logger().info(f"prefill: {text}")
+        self._log(f"prefill: {text}")
+
+    def _log(self, text: str) -> None:
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:
+            _console(self.get_name(), text)
 
     def _prefill_loop(self) -> None:
         log = self.get_logger()
@@ -342,13 +354,18 @@ class PlannerNode(Node):
             log.error(f"prefill: failed, stopped:\n{traceback.format_exc()}")
             return
         if not self._stopping.is_set():
-            log.info("prefill: done")
+            self._log("prefill: done")
 
     def stop(self) -> None:
-        """Stop background work (the prefill) before the node is destroyed."""
+        """Stop background work (the prefill) before the node is destroyed.
+
+        The prefill stops between two solves; wait for the current one, but
+        less than the launcher's SIGINT time-out (10 s).
+        """
         self._stopping.set()
-        if self._prefill_thread is not None:
-            self._prefill_thread.join(timeout=10.0)
+        if self._prefill_thread is not None and self._prefill_thread.is_alive():
+            self._log("stopping: waiting for the prefill's current solve")
+            self._prefill_thread.join(timeout=8.0)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -376,11 +393,11 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             node.stop()
         executor.shutdown(timeout_sec=5.0)
+        if code == 0:
+            _console(NODE_NAME if node is None else node.get_name(), "stopped")
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    if code == 0:
-        logger.info("stopped")
     return code
 
 
