@@ -2,8 +2,10 @@
 
 Continuation warm-starts each target from its neighbour's solution, so the
 strategy morphs smoothly with height (paper Fig. 6) and stays in one family
-of local optima; a cold start from zeros may land in another family, which
-:func:`sweep` reports when asked to compare.
+of local optima. Families cross as the height changes, so :func:`sweep` runs
+continuation upward and downward and keeps, per target, the lower-effort
+solution; a cold start from zeros may land in another family, which it
+reports when asked to compare.
 
 The reachable range is found the same way, on verified plans: continuation
 upward in steps, then bisection between the highest plan that hits its target
@@ -57,23 +59,18 @@ def _guess_of(outcome: PlanOutcome) -> nlp.NLPSolution | None:
     return outcome.solution if outcome.success else None
 
 
-def sweep(
+def _continuation_pass(
     params: ModelParams,
     heights_m: Sequence[float],
     *,
-    nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
-    compare_cold: bool = False,
-    time_limit_s: float = 5.0,
-    cache: SolutionCache | None = None,
-    progress: Progress | None = None,
-    should_stop: Callable[[], bool] | None = None,
-) -> list[SweepEntry]:
-    """Plan every height in order, each warm-started from the previous success.
-
-    The first target starts from zeros. With ``compare_cold`` every target is
-    also solved from zeros, to show where a cold start lands in another family.
-    """
-    entries: list[SweepEntry] = []
+    nodes_per_phase: int,
+    time_limit_s: float,
+    progress: Progress | None,
+    label: str,
+    should_stop: Callable[[], bool] | None,
+) -> dict[float, PlanOutcome]:
+    """One pass over ``heights_m`` in the given order, each warm from the previous success."""
+    outcomes: dict[float, PlanOutcome] = {}
     previous: nlp.NLPSolution | None = None
     previous_id = ""
     previous_offset = 0.0
@@ -89,25 +86,73 @@ def sweep(
             # A failed continuation step gets a second chance from zeros.
             outcome = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
                                 time_limit_s=time_limit_s)
-        cold = None
-        if compare_cold:
-            cold = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
-                             time_limit_s=time_limit_s)
-        entry = SweepEntry(target, outcome, cold)
-        entries.append(entry)
+        outcomes[target] = outcome
         solution = _guess_of(outcome)
         if solution is not None:
             previous = solution
             previous_offset = outcome.target_offset_m
             previous_id = outcome.plan.id if outcome.plan is not None else ""
-            if cache is not None:
-                cache.store(target, (solution.primal, solution.lam_x, solution.lam_g),
-                            solution.objective, outcome.target_offset_m)
         if progress is not None:
             status = "ok" if outcome.success else "FAILED"
-            extra = "  (cold start: other family)" if entry.other_family else ""
-            progress(f"[{k + 1}/{len(heights_m)}] {params.terrain.name} "
-                     f"{target * 1e3:6.1f} mm: {status} - {outcome.message}{extra}")
+            progress(f"[{label} {k + 1}/{len(heights_m)}] {params.terrain.name} "
+                     f"{target * 1e3:6.1f} mm: {status} - {outcome.message}")
+    return outcomes
+
+
+def _objective(outcome: PlanOutcome | None) -> float:
+    if outcome is None or not outcome.success or outcome.plan is None:
+        return float("inf")
+    return outcome.plan.objective
+
+
+def sweep(
+    params: ModelParams,
+    heights_m: Sequence[float],
+    *,
+    nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
+    compare_cold: bool = False,
+    both_directions: bool = True,
+    time_limit_s: float = 5.0,
+    cache: SolutionCache | None = None,
+    progress: Progress | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> list[SweepEntry]:
+    """Plan every height by continuation and keep the lower-effort family.
+
+    Continuation runs upward from a cold start at the lowest target and, with
+    ``both_directions``, downward from a cold start at the highest: families of
+    local optima cross as the height changes, so each target keeps the pass
+    with the lower objective. With ``compare_cold`` every target is also
+    solved from zeros, to show where a cold start lands in another family.
+    """
+    ordered = sorted(heights_m)
+    passes = [_continuation_pass(params, ordered, nodes_per_phase=nodes_per_phase,
+                                 time_limit_s=time_limit_s, progress=progress, label="up",
+                                 should_stop=should_stop)]
+    if both_directions and len(ordered) > 1:
+        passes.append(_continuation_pass(params, ordered[::-1], nodes_per_phase=nodes_per_phase,
+                                         time_limit_s=time_limit_s, progress=progress,
+                                         label="down", should_stop=should_stop))
+    entries: list[SweepEntry] = []
+    for target in ordered:
+        candidates = [p[target] for p in passes if target in p]
+        if not candidates:
+            break
+        best = min(candidates, key=_objective)
+        cold = None
+        if compare_cold:
+            cold = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
+                             time_limit_s=time_limit_s)
+        entry = SweepEntry(target, best, cold)
+        entries.append(entry)
+        solution = _guess_of(best)
+        if solution is not None and cache is not None:
+            cache.store(target, (solution.primal, solution.lam_x, solution.lam_g),
+                        solution.objective, best.target_offset_m)
+        if progress is not None and compare_cold:
+            verdict = "other family" if entry.other_family else "same family"
+            progress(f"[cold] {params.terrain.name} {target * 1e3:6.1f} mm: "
+                     f"{'ok' if cold and cold.success else 'FAILED'}, {verdict}")
     return entries
 
 

@@ -79,7 +79,8 @@ class PlanningService:
         self.default_time_limit_s = default_time_limit_s
         self._params: dict[str, ModelParams] = {}
         self._caches: dict[tuple[str, int], SolutionCache] = {}
-        self._solve_lock = threading.Lock()
+        self._solve_lock = threading.Lock()  # one IPOPT solve at a time
+        self._tables_lock = threading.Lock()  # guards _params and _caches
 
     # --- lookups --------------------------------------------------------
 
@@ -89,16 +90,19 @@ class PlanningService:
 
     def params_for(self, terrain: str) -> ModelParams:
         """The (cached) parameter set of a terrain; raises for an unknown or bad profile."""
-        if terrain not in self._params:
-            self._params[terrain] = load_model_params(terrain, self.params_dir)
-        return self._params[terrain]
+        with self._tables_lock:
+            if terrain not in self._params:
+                self._params[terrain] = load_model_params(terrain, self.params_dir)
+            return self._params[terrain]
 
     def cache_for(self, terrain: str, nodes: int) -> SolutionCache:
         """The solution cache of a terrain's parameter set and node count."""
-        key = (terrain, nodes)
-        if key not in self._caches:
-            self._caches[key] = SolutionCache(self.cache_dir, self.params_for(terrain), nodes)
-        return self._caches[key]
+        params = self.params_for(terrain)
+        with self._tables_lock:
+            key = (terrain, nodes)
+            if key not in self._caches:
+                self._caches[key] = SolutionCache(self.cache_dir, params, nodes)
+            return self._caches[key]
 
     def reachable_range(self, terrain: str, nodes: int | None = None) -> tuple[float, float] | None:
         """The cached reachable range of a terrain, or None if not computed yet."""

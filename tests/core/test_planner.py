@@ -101,6 +101,15 @@ def test_continuation_objective_grows_smoothly_with_height(sweeps, terrain):
 
 
 @pytest.mark.slow
+def test_sweep_keeps_the_lower_effort_family_on_poppy_seeds(params):
+    """Continuation (both directions) is never clearly worse than a cold start."""
+    entries = continuation.sweep(params["poppy_seeds"], POPPY_TARGETS[::2], compare_cold=True)
+    for e in entries:
+        assert e.outcome.success and e.cold is not None and e.cold.success
+        assert e.outcome.plan.objective <= e.cold.plan.objective * 1.01, e.target_m
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("target, at_most", [(0.06, 0.75), (0.09, 0.75)])
 def test_rigid_plans_fall_short_on_poppy_seeds(params, sweeps, target, at_most):
     """The paper's control group (section V): rigid-ground plans run on grains
