@@ -196,9 +196,14 @@ class JumpNLP:
             j0 = self.phase_start[i]
             nodes = range(j0, j0 + self.n)
             foot_fixed = phase in model.FOOT_FIXED_PHASES
+            # In a first foot-fixed phase the foot is where it rests: pin z_f too
+            # (IPOPT then drops those variables and their defects are skipped).
+            foot_at_rest = foot_fixed and i == 0
             for j in nodes:
                 if foot_fixed:
                     fix_var(j, 5, 0.0)
+                if foot_at_rest:
+                    fix_var(j, 4, float(self.rest[4]))
             for a in range(j0, j0 + self.n - 1):
                 b = a + 1
                 h = w[self._duration_index(a)] * (_DURATION_SCALE / (self.n - 1))
@@ -207,8 +212,8 @@ class JumpNLP:
                 fa, _ = dynamics(a, phase)
                 fb, _ = dynamics(b, phase)
                 for k in range(model.N_STATES):
-                    if foot_fixed and k == 5:
-                        continue  # zdot_f is pinned to 0 by its bounds
+                    if (foot_fixed and k == 5) or (foot_at_rest and k == 4):
+                        continue  # pinned by their bounds
                     add(xs[b][k] - xs[a][k] - 0.5 * h * (fa[k] + fb[k]), 0.0, 0.0,
                         _STATE_SCALE[k])
                 # command chain z_d' = zdot_d, zdot_d' = zddot_d
