@@ -77,7 +77,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help=f"collocation nodes per phase (default "
                              f"{nlp.DEFAULT_NODES_PER_PHASE}, as in the paper)")
     parser.add_argument("--params-dir", type=Path, default=None, metavar="DIR",
-                        help="directory with robot.yaml and terrains/ (default: the repo's params/)")
+                        help="directory with robot.yaml and terrains/ "
+                             "(default: the repo's params/)")
     parser.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
     parser.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the result")
 

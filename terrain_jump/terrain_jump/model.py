@@ -141,7 +141,9 @@ def added_mass(robot: RobotParams, am: AddedMassParams, depth: Expr) -> Expr:
     )
 
 
-def added_mass_rate(robot: RobotParams, am: AddedMassParams, depth: Expr, depth_rate: Expr) -> Expr:
+def added_mass_rate(
+    robot: RobotParams, am: AddedMassParams, depth: Expr, depth_rate: Expr
+) -> Expr:
     """mdot_g = c_g phi rho mu A_flat(d) ddot, eq 10."""
     return (
         am.surrounding_mass_factor
@@ -302,7 +304,9 @@ def rest_state(params: ModelParams, *, z_d0: float = 0.0) -> list[float]:
     weight_force = robot.motor_mass_kg * g  # what F_m must supply at rest
     if drive.velocity_integral_gain_a_per_m > 0.0:
         # The integrator carries the weight; v_err = 0, so the extension equals z_d0.
-        e_int = weight_force / (drive.force_constant_n_per_a * drive.velocity_integral_gain_a_per_m)
+        e_int = weight_force / (
+            drive.force_constant_n_per_a * drive.velocity_integral_gain_a_per_m
+        )
         extension = z_d0
     else:
         # No integrator: a standing velocity error carries it, so the extension lags z_d0.

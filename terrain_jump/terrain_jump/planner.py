@@ -116,7 +116,8 @@ def plan_jump(
     ``guess`` (primal, lam_x, lam_g of a solution of the same NLP) warm-starts
     IPOPT; otherwise the solve starts from zeros. ``target_offset_m`` is added
     to the NLP's hop-height condition from the start (a neighbour's correction,
-    see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve. ``reachable`` = (lowest,
+    see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve.
+    ``reachable`` = (lowest,
     highest) hop heights of this terrain: a target outside is refused before
     any solve. ``time_limit_s`` caps the wall-clock time of IPOPT (all solves).
     """
@@ -243,11 +244,14 @@ def plan_jump(
         iterations=iterations,
         warm_start_from=guess_id if guess is not None else "",
     )
+    start_kind = "warm" if guess is not None else "cold"
+    corrected = (
+        f", {corrections} correction{'s' if corrections != 1 else ''}" if corrections else ""
+    )
     message = (
         f"planned {target_apex_height_m * 1e3:.1f} mm on {terrain}: predicted "
         f"{predicted * 1e3:.2f} mm, {iterations} iterations, "
-        f"{total_solve * 1e3:.0f} ms ({'warm' if guess is not None else 'cold'} start"
-        f"{f', {corrections} correction' + ('s' if corrections != 1 else '') if corrections else ''})"
+        f"{total_solve * 1e3:.0f} ms ({start_kind} start{corrected})"
     )
     return PlanOutcome(
         True,

@@ -104,7 +104,9 @@ class PlanningService:
                 self._caches[key] = SolutionCache(self.cache_dir, params, nodes)
             return self._caches[key]
 
-    def reachable_range(self, terrain: str, nodes: int | None = None) -> tuple[float, float] | None:
+    def reachable_range(
+        self, terrain: str, nodes: int | None = None
+    ) -> tuple[float, float] | None:
         """The cached reachable range of a terrain, or None if not computed yet."""
         return self.cache_for(terrain, nodes or self.default_nodes).load_reachable()
 
