@@ -343,10 +343,12 @@ def simulate(
         g_lo, g_hi = float(g_all[guard_index, j]), float(g_all[guard_index, j + 1])
         margin = 0.5 * event_time_tol_s
         retained = 0  # +1: t_lo moved last, -1: t_hi moved last
+        iterations = 0
         while t_hi - t_lo > event_time_tol_s:
-            if g_lo > g_hi:
+            iterations += 1
+            if g_lo > g_hi and iterations <= 40:
                 t_new = t_hi - g_hi * (t_hi - t_lo) / (g_hi - g_lo)
-            else:  # degenerate weights (cannot happen for g_lo >= 0 > g_hi): halve
+            else:  # a guard flat at 0, or no progress: bisection finishes in <= 22 steps
                 t_new = 0.5 * (t_lo + t_hi)
             t_new = min(max(t_new, t_lo + margin), t_hi - margin)
             p[0], p[1] = t_lo, t_new
