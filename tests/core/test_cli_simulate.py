@@ -334,3 +334,18 @@ def test_failed_save_leaves_nothing(tmp_path: Path, direct_rigid) -> None:
     with pytest.raises(ValueError):  # matplotlib: unsupported format
         plot_simulation(direct_rigid, tmp_path / "out.xyz")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_benchmark_script_runs() -> None:
+    """bench/bench_simulate.py stays runnable (a smoke run; its timings are not judged)."""
+    script = PACKAGE_ROOT.parent / "bench" / "bench_simulate.py"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE_ROOT), env.get("PYTHONPATH", "")])
+    run = subprocess.run([sys.executable, str(script), "--repeats", "1", "--terrain", "rigid",
+                          "--json"], capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr
+    rows = json.loads(run.stdout)["rows"]
+    assert [r["case"] for r in rows] == ["2kHz command", "plan-like (61 nodes)"]
+    for row in rows:
+        assert 0.4 < row["simulated_s"] < 0.6 and row["hop_height_m"] > 0.01
+        assert row["warm_median_ms"] > 0.0 and row["first_call_ms"] > 0.0
