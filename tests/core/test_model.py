@@ -381,9 +381,9 @@ def test_eigenvalue_check_can_fail(rigid: ModelParams) -> None:
     A cascade needs the inner (velocity) loop well faster than the outer one:
     the extension's velocity loop runs at K_m V_P (1/m_m + 1/m_r) ~ 1600 1/s
     for the shipped gains against P_P = 300 1/s. With V_P / 30 it is ~54 1/s,
-    far below P_P, and the loop must be unstable. (Aside, not asserted: with c_s = 0 the shipped gains leave the
-    body-on-spring mode at about +0.19 1/s; the loop's stability rests on the
-    spring damping.)
+    far below P_P, and the loop must be unstable. (Aside, not asserted: with
+    c_s = 0 the shipped gains leave the body-on-spring mode at about +0.19 1/s;
+    the loop's stability rests on the spring damping.)
     """
     p = rigid.scaled({"drive.velocity_gain_a_s_per_m": 1.0 / 30.0})
     eig = np.linalg.eigvals(_jacobian_at_rest(p, "stance")[np.ix_(_FOOT_FIXED, _FOOT_FIXED)])
