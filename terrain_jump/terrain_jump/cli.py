@@ -18,6 +18,8 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "terrain_jump.cli_plan",
     "terrain_jump.cli_bench",
     "terrain_jump.cli_launch",
+    "terrain_jump.cli_client",
+    "terrain_jump.demo",
 )
 
 
