@@ -21,6 +21,7 @@ imported only inside functions, after
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import os
@@ -96,8 +97,8 @@ def jump_plan_to_plan(msg: Any, *, validate: bool = True) -> Any:
     the workspace), so the client and the node cannot disagree; falls back to
     a field-by-field copy when that package is not importable.
     """
-    try:
-        from planner_node import conversions
+    try:  # (imported by name: the repo's planner_node/ dir would confuse mypy)
+        conversions = importlib.import_module("planner_node.conversions")
     except ImportError:
         return _fallback_msg_to_plan(msg, validate=validate)
     return conversions.msg_to_plan(msg, validate=validate)
@@ -147,7 +148,8 @@ class PlanJumpClient:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
-        from terrain_msgs.srv import PlanJump
+
+        PlanJump = importlib.import_module("terrain_msgs.srv").PlanJump
 
         self.domain = domain_id() if domain is None else domain
         self.PlanJump = PlanJump
