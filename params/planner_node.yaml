@@ -23,4 +23,4 @@ planner_node:
     # reachable range of every terrain, then a solution every 5 mm; minutes the
     # first time, kept in cache_dir). Requests are served between its solves.
     # Read-only.
-    prefill_cache: false
+    prefill_cache: true
