@@ -1,0 +1,469 @@
+"""``terrain-jump demo`` (``make demo``): the main job end to end, real results only.
+
+1. starts the sim suite with the launcher (``terrain_jump.launcher``, what
+   ``terrain-jump launch`` runs) on a DDS domain of its own, logging to a
+   temporary directory;
+2. asks the running planner node over DDS (``/plan_jump``) for the same apex
+   height on poppy seeds and on rigid ground;
+3. stops the suite cleanly (SIGINT to every node, as Ctrl-C would);
+4. executes each returned plan in the core's forward simulator on its own
+   terrain, and the rigid-ground plan also on poppy seeds (the paper's
+   control group: a plan that ignores the terrain falls short);
+5. prints a table (target, predicted, simulated hop, error, solve time) and
+   writes plots and the plans to ``out/demo/``.
+
+The suite runs in the main thread (the launcher handles signals there); the
+requests run in a worker thread with their own rclpy context. Ctrl-C stops
+the suite and the demo (exit 130). :func:`run_with_suite` is reused by
+``bench/bench_service.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+PROG = "terrain-jump demo"
+TERRAINS = ("poppy_seeds", "rigid")
+
+
+def say(text: str) -> None:
+    """A progress line."""
+    print(f"[demo] {text}", flush=True)
+
+
+class _PrefixedOut:
+    """A text stream that prints each line it gets with a prefix (the launcher's)."""
+
+    def __init__(self, prefix: str, stream: IO[str] | None = None) -> None:
+        self.prefix, self.stream, self._buffer = prefix, stream, ""
+
+    def write(self, text: str) -> int:
+        self._buffer += text
+        while "\n" in self._buffer:
+            line, self._buffer = self._buffer.split("\n", 1)
+            print(f"{self.prefix}{line}", file=self.stream or sys.stdout, flush=True)
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+class SuiteError(RuntimeError):
+    """The suite could not be started (the message says why)."""
+
+
+@dataclass
+class SuiteRun:
+    """What :func:`run_with_suite` saw."""
+
+    launcher_exit: int
+    run_dir: Path
+    result: Any = None
+    error: BaseException | None = None
+    interrupted: bool = False  # a signal from outside (Ctrl-C), not our own stop
+
+
+def pick_domain_id(requested: int | None) -> int:
+    """The DDS domain for a self-contained run: ``requested``, else
+    $ROS_DOMAIN_ID, else a run-specific one (1 + pid % 100, as the tests)."""
+    if requested is not None:
+        return requested
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if text.isdigit():
+        return int(text)
+    return 1 + os.getpid() % 100
+
+
+def service_already_there(domain: int, wait_s: float = 1.5) -> bool:
+    """Whether some /plan_jump already answers on ``domain`` (another suite)."""
+    from terrain_jump.cli_client import NoServiceError, PlanJumpClient
+
+    with PlanJumpClient(node_name="terrain_jump_probe", domain=domain) as probe:
+        try:
+            probe.wait_for_service(wait_s)
+        except NoServiceError:
+            return False
+    return True
+
+
+def run_with_suite(
+    job: Callable[[threading.Event], Any],
+    *,
+    log_root: Path,
+    domain: int,
+    params_override: str | None = None,
+    launch_prefix: str = "[launch] ",
+) -> SuiteRun:
+    """Start the sim suite, run ``job(suite_down)`` in a worker thread, stop the suite.
+
+    ``job`` gets an event that is set when the suite has gone (a node died,
+    or Ctrl-C); it should give up then. When the job returns (or raises),
+    the suite is stopped as Ctrl-C would stop it. ``params_override`` is the
+    text of a ROS parameter file applied after params/ (like ``--params``).
+    Must be called from the main thread. Raises SuiteError before anything
+    starts if the suite cannot be started.
+    """
+    from terrain_jump import launcher, workspace
+    from terrain_jump.launch_profiles import get_profile
+    from terrain_jump.params import default_params_dir
+
+    try:
+        env = workspace.ros_environment()
+    except workspace.WorkspaceNotBuiltError as exc:
+        raise SuiteError(str(exc)) from None
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
+    log_root.mkdir(parents=True, exist_ok=True)
+    override: Path | None = None
+    if params_override is not None:
+        override = log_root / "override.yaml"
+        override.write_text(params_override, encoding="utf-8")
+    profile = get_profile("sim")
+    try:
+        nodes = launcher.resolve_nodes(
+            profile, env=env, params_dir=default_params_dir(), params_override=override
+        )
+        run_dir = launcher.make_run_dir(log_root, profile.name)
+    except (launcher.LaunchError, OSError) as exc:
+        raise SuiteError(str(exc)) from None
+    node_env = launcher.node_environment(env, run_dir)
+    suite = launcher.Launcher(
+        nodes, env=node_env, run_dir=run_dir, out=_PrefixedOut(launch_prefix)  # type: ignore[arg-type]
+    )
+
+    suite_down = threading.Event()
+    we_stop = threading.Event()
+    box: dict[str, Any] = {}
+
+    def worker() -> None:
+        try:
+            box["result"] = job(suite_down)
+        except BaseException as exc:  # reported by the caller
+            box["error"] = exc
+        finally:
+            # The launcher has installed its signal handlers once it has
+            # written commands.txt (its first act after that): only then is a
+            # SIGINT ours to send. Ctrl-C in the terminal does the same.
+            while not suite_down.is_set() and not (run_dir / "commands.txt").exists():
+                time.sleep(0.05)
+            if not suite_down.is_set():
+                we_stop.set()
+                os.kill(os.getpid(), signal.SIGINT)
+
+    thread = threading.Thread(target=worker, name="demo-job", daemon=True)
+    thread.start()
+    code = suite.run()  # returns when a node dies or on SIGINT (ours or Ctrl-C)
+    suite_down.set()
+    thread.join(timeout=30.0)
+    return SuiteRun(
+        launcher_exit=code,
+        run_dir=run_dir,
+        result=box.get("result"),
+        error=box.get("error"),
+        interrupted=not we_stop.is_set() and code == 0,
+    )
+
+
+# --- the demo ------------------------------------------------------------------
+
+
+@dataclass
+class Asked:
+    """One /plan_jump call of the demo."""
+
+    terrain: str
+    target_m: float
+    success: bool
+    message: str
+    round_trip_s: float
+    plan: Any = None  # terrain_jump.plan.Plan
+
+
+@dataclass
+class Row:
+    """One simulated execution of a returned plan."""
+
+    plan_terrain: str
+    executed_on: str
+    target_m: float
+    predicted_m: float
+    simulated_m: float | None
+    solve_time_s: float
+    iterations: int
+    warm_start_from: str
+    round_trip_s: float
+    sim_message: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def error_pct(self) -> float:
+        """(simulated - target) / target [%]; -100 % when the robot did not jump."""
+        hop = 0.0 if self.simulated_m is None else self.simulated_m
+        return (hop - self.target_m) / self.target_m * 100.0
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def _domain(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"a ROS domain id is in [0, 232], got {value}")
+    return value
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``demo`` subcommand."""
+    from terrain_jump.workspace import repo_root
+
+    parser = subparsers.add_parser(
+        "demo",
+        help="the main job end to end: launch the suite, plan over DDS, simulate, plot",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--height", type=_positive_float, default=0.06, metavar="METRES",
+                        help="target apex height for both terrains [m] (default 0.06, the "
+                             "paper's 60 mm)")
+    parser.add_argument("--cold", action="store_true",
+                        help="ask for cold starts from zeros, as the paper did (default: the "
+                             "node warm-starts from its solution cache when it has one)")
+    parser.add_argument("--time-limit", type=_positive_float, default=10.0, metavar="S",
+                        help="IPOPT time limit per request [s] (default 10)")
+    parser.add_argument("--out-dir", type=Path, default=repo_root() / "out" / "demo",
+                        metavar="DIR", help="where plots and plans go (default out/demo/)")
+    parser.add_argument("--log-dir", type=Path, metavar="DIR",
+                        help="where the suite logs (default: a new temporary directory, "
+                             "kept and printed)")
+    parser.add_argument("--cache-dir", type=Path, metavar="DIR",
+                        help="the planner's solution cache (default: a new empty one in the "
+                             "log directory, so every run plans from scratch as on a fresh "
+                             "machine; give ~/.cache/terrain_jump to use and fill the usual one)")
+    parser.add_argument("--domain-id", type=_domain, metavar="N",
+                        help="ROS_DOMAIN_ID for the suite and the requests (default: "
+                             "$ROS_DOMAIN_ID, else one of this run)")
+    parser.add_argument("--timeout", type=_positive_float, default=60.0, metavar="S",
+                        help="how long the planner may take to come up [s] (default 60)")
+    parser.add_argument("--json", action="store_true",
+                        help="also print the results as one JSON object at the end")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def _error(text: str) -> int:
+    print(f"{PROG}: error: {text}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Event], list[Asked]]:
+    def job(suite_down: threading.Event) -> list[Asked]:
+        from terrain_jump.cli_client import PlanJumpClient, answer_timeout_s
+
+        asked: list[Asked] = []
+        with PlanJumpClient(node_name="terrain_jump_demo", domain=domain) as client:
+            t0 = time.monotonic()
+            say(f"waiting for /plan_jump on ROS_DOMAIN_ID={domain} ...")
+            client.wait_for_service(args.timeout, should_stop=suite_down.is_set)
+            say(f"/plan_jump is up ({time.monotonic() - t0:.1f} s)")
+            for terrain in TERRAINS:
+                say(f"asking /plan_jump for {args.height * 1e3:.1f} mm on {terrain}"
+                    f"{' (cold start)' if args.cold else ''} ...")
+                req = client.request(args.height, terrain, cold_start=args.cold,
+                                     time_limit=args.time_limit)
+                r = client.call(req, answer_timeout_s(args.timeout, args.time_limit),
+                                should_stop=suite_down.is_set)
+                say(f"  {'ok' if r.success else 'REFUSED'}: {r.message} "
+                    f"(round trip {r.round_trip_s * 1e3:.0f} ms)")
+                asked.append(Asked(terrain, args.height, r.success, r.message,
+                                   r.round_trip_s, r.plan() if r.success else None))
+        return asked
+
+    return job
+
+
+def _simulate_all(asked: list[Asked]) -> list[tuple[Row, Any, Any]]:
+    """(row, plan, simulation) for each plan on its terrain, and rigid on poppy seeds."""
+    from terrain_jump.params import load_model_params
+    from terrain_jump.planner import command_of_plan
+    from terrain_jump.simulator import simulate
+
+    by_terrain = {a.terrain: a for a in asked if a.success}
+    runs = [(t, t) for t in TERRAINS if t in by_terrain]
+    if "rigid" in by_terrain:
+        runs.append(("rigid", "poppy_seeds"))  # the paper's control group
+    out = []
+    for plan_terrain, executed_on in runs:
+        a = by_terrain[plan_terrain]
+        plan = a.plan
+        say(f"simulating the {plan_terrain} plan on {executed_on} ...")
+        sim = simulate(load_model_params(executed_on), command_of_plan(plan))
+        say(f"  {sim.message}")
+        out.append((Row(
+            plan_terrain=plan_terrain, executed_on=executed_on,
+            target_m=plan.target_apex_height_m, predicted_m=plan.predicted_apex_height_m,
+            simulated_m=sim.hop_height_m, solve_time_s=plan.solve_time_s,
+            iterations=plan.iterations, warm_start_from=plan.warm_start_from,
+            round_trip_s=a.round_trip_s, sim_message=sim.message,
+            extra={"peak_motor_force_n": sim.peak_motor_force_n, "plan_id": plan.id,
+                   "objective": plan.objective,
+                   "max_rod_rise_m": float(max(sim.state("z_r")) - sim.rest_state[2])},
+        ), plan, sim))
+    return out
+
+
+def format_table(rows: list[Row]) -> str:
+    """The results table."""
+    head = (f"{'plan for':<12} {'executed on':<12} {'target':>9} {'predicted':>10} "
+            f"{'simulated':>10} {'error':>8} {'IPOPT':>8} {'iter':>5} {'round trip':>10}  start")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        sim = "no jump" if r.simulated_m is None else f"{r.simulated_m * 1e3:.2f} mm"
+        err = f"{r.error_pct:+.1f} %"
+        start = "warm" if r.warm_start_from else "cold"
+        lines.append(
+            f"{r.plan_terrain:<12} {r.executed_on:<12} {r.target_m * 1e3:>6.1f} mm "
+            f"{r.predicted_m * 1e3:>7.2f} mm {sim:>10} {err:>8} "
+            f"{r.solve_time_s * 1e3:>5.0f} ms {r.iterations:>5} {r.round_trip_s * 1e3:>7.0f} ms"
+            f"  {start}"
+        )
+    return "\n".join(lines)
+
+
+def _write_outputs(out_dir: Path, results: list[tuple[Row, Any, Any]]) -> list[Path]:
+    from terrain_jump.plan import save_plan
+    from terrain_jump.plan_plots import plot_plan
+    from terrain_jump.plots import plot_comparison
+
+    written: list[Path] = []
+    saved: set[str] = set()
+    for row, plan, sim in results:
+        mm = f"{row.target_m * 1e3:g}mm"
+        if row.plan_terrain not in saved:
+            written.append(save_plan(plan, out_dir / f"plan_{row.plan_terrain}_{mm}.json"))
+            saved.add(row.plan_terrain)
+        name = (f"{row.plan_terrain}_{mm}.png" if row.plan_terrain == row.executed_on
+                else f"{row.plan_terrain}_{mm}_on_{row.executed_on}.png")
+        written.append(plot_plan(plan, out_dir / name, simulation=sim))
+    if results:
+        labels = [f"{r.plan_terrain} plan on {r.executed_on}: "
+                  f"{'no jump' if r.simulated_m is None else f'{r.simulated_m * 1e3:.1f} mm'}"
+                  for r, _, _ in results]
+        written.append(plot_comparison(
+            [s for _, _, s in results], labels, out_dir / "comparison.png",
+            title=f"target {results[0][0].target_m * 1e3:g} mm: simulated rod height and "
+                  f"motor force",
+        ))
+    return written
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``terrain-jump demo``."""
+    from terrain_jump import workspace
+
+    out_dir = args.out_dir.expanduser().resolve()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return _error(f"--out-dir {out_dir}: {exc}")
+    try:
+        workspace.ensure_ros_environment()  # re-executes this process when needed
+    except workspace.WorkspaceNotBuiltError as exc:
+        return _error(str(exc))
+
+    domain = pick_domain_id(args.domain_id)
+    if service_already_there(domain):
+        return _error(
+            f"a /plan_jump service is already running on ROS_DOMAIN_ID={domain}; the demo "
+            f"starts its own suite: stop the other one or pick another --domain-id"
+        )
+    log_root = (args.log_dir.expanduser().resolve() if args.log_dir is not None
+                else Path(tempfile.mkdtemp(prefix="terrain_jump_demo_")))
+    # The demo asks two questions and stops: no background prefill competing
+    # for the CPU (params/planner_node.yaml turns it on for real runs), and by
+    # default an empty solution cache of its own, so that every run shows what
+    # a fresh machine gets (cold starts) and no stale cache entry can change it.
+    cache_dir = (args.cache_dir.expanduser().resolve() if args.cache_dir is not None
+                 else log_root / "cache")
+    override = ("planner_node:\n  ros__parameters:\n    prefill_cache: false\n"
+                f"    cache_dir: {json.dumps(str(cache_dir))}\n")
+    say(f"starting the sim suite (ROS_DOMAIN_ID={domain}, logs under {log_root}, "
+        f"solution cache {cache_dir})")
+    started = time.monotonic()
+    try:
+        run_ = run_with_suite(_ask_both(args, domain), log_root=log_root, domain=domain,
+                              params_override=override)
+    except SuiteError as exc:
+        return _error(str(exc))
+    if run_.interrupted:
+        say("interrupted: the suite is stopped")
+        return EXIT_INTERRUPTED
+    if run_.error is not None:
+        say(f"FAILED while asking the planner: {run_.error}")
+        say(f"suite logs: {run_.run_dir}")
+        return EXIT_FAILED
+    clean = run_.launcher_exit == 0
+    say(f"suite {'stopped cleanly' if clean else 'did NOT stop cleanly'} "
+        f"({time.monotonic() - started:.1f} s after start; logs: {run_.run_dir})")
+    asked: list[Asked] = run_.result or []
+
+    try:
+        results = _simulate_all(asked)
+        written = _write_outputs(out_dir, results)
+    except KeyboardInterrupt:
+        say("interrupted")
+        return EXIT_INTERRUPTED
+    rows = [r for r, _, _ in results]
+    print()
+    print(format_table(rows))
+    print()
+    for a in asked:
+        if not a.success:
+            print(f"no plan for {a.terrain}: {a.message}")
+    for r in rows:
+        if r.simulated_m is None:
+            print(f"the {r.plan_terrain} plan on {r.executed_on} made no jump: {r.sim_message}; "
+                  f"the rod rose at most {r.extra['max_rod_rise_m'] * 1e3:.1f} mm above rest")
+    print("error = (simulated - target) / target; IPOPT = the plan's reported solve time; "
+          "round trip = request to response over DDS")
+    for p in written:
+        print(f"wrote {p}")
+    if args.json:
+        print(json.dumps({
+            "domain_id": domain,
+            "suite_log_dir": str(run_.run_dir),
+            "suite_stopped_cleanly": clean,
+            "requests": [{"terrain": a.terrain, "target_apex_height_m": a.target_m,
+                          "success": a.success, "message": a.message,
+                          "round_trip_s": a.round_trip_s} for a in asked],
+            "runs": [{"plan_terrain": r.plan_terrain, "executed_on": r.executed_on,
+                      "target_apex_height_m": r.target_m, "predicted_apex_height_m": r.predicted_m,
+                      "simulated_hop_height_m": r.simulated_m, "error_pct": r.error_pct,
+                      "solve_time_s": r.solve_time_s, "iterations": r.iterations,
+                      "warm_start_from": r.warm_start_from, **r.extra} for r in rows],
+            "files": [str(p) for p in written],
+        }, indent=1))
+    ok = clean and len(asked) == len(TERRAINS) and all(a.success for a in asked)
+    return EXIT_OK if ok else EXIT_FAILED
