@@ -52,9 +52,10 @@ pytest:
 demo: setup
 	@$(MAKE) --no-print-directory demo-run
 
-# The demo job itself (edit here when the demo grows).
+# The demo job itself: launch the sim suite, plan 60 mm on poppy seeds and on
+# rigid ground over DDS, simulate the plans, table + plots in out/demo/.
 demo-run:
-	$(VENV)/bin/terrain-jump --help
+	$(VENV)/bin/terrain-jump demo
 
 lock:
 	@bash tools/make_lock.sh
