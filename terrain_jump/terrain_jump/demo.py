@@ -106,6 +106,7 @@ def run_with_suite(
     domain: int,
     params_override: str | None = None,
     launch_prefix: str = "[launch] ",
+    launch_stream: IO[str] | None = None,
 ) -> SuiteRun:
     """Start the sim suite, run ``job(suite_down)`` in a worker thread, stop the suite.
 
@@ -113,6 +114,7 @@ def run_with_suite(
     or Ctrl-C); it should give up then. When the job returns (or raises),
     the suite is stopped as Ctrl-C would stop it. ``params_override`` is the
     text of a ROS parameter file applied after params/ (like ``--params``).
+    The launcher's lines go to ``launch_stream`` (default stdout), prefixed.
     Must be called from the main thread. Raises SuiteError before anything
     starts if the suite cannot be started.
     """
@@ -141,7 +143,7 @@ def run_with_suite(
         raise SuiteError(str(exc)) from None
     node_env = launcher.node_environment(env, run_dir)
     suite = launcher.Launcher(
-        nodes, env=node_env, run_dir=run_dir, out=_PrefixedOut(launch_prefix)  # type: ignore[arg-type]
+        nodes, env=node_env, run_dir=run_dir, out=_PrefixedOut(launch_prefix, launch_stream),  # type: ignore[arg-type]
     )
 
     suite_down = threading.Event()
