@@ -92,7 +92,7 @@ class Plan:
             k = int(np.argmax(np.diff(t) <= 0.0))
             raise PlanFileError(
                 f"plan {self.id!r}: times must be strictly increasing, but time[{k + 1}] = "
-                f"{t[k + 1]!r} s follows time[{k}] = {t[k]!r} s"
+                f"{float(t[k + 1])!r} s follows time[{k}] = {float(t[k])!r} s"
             )
         if len(self.phase_names) != len(self.phase_start_index):
             raise PlanFileError(
