@@ -3,18 +3,22 @@
 One NLP per parameter set, phase schedule and node count; the target hop
 height is an NLP parameter, so one compiled solver serves every target.
 
-Decision variables (all scaled to order one, see ``_SCALES``):
+Decision variables (all scaled to order one, see ``_STATE_SCALE``):
 
 * the duration T_i of each phase (free, bounded);
 * at every node: the state x = [z_m, zdot_m, z_r, zdot_r, z_f, zdot_f, e_int]
-  as a deviation from the rest state, and the command (z_d, zdot_d, zddot_d).
+  as a deviation from the rest state, the command (z_d, zdot_d, zddot_d),
+  and a copy of its phase's duration (chained by equalities, which keeps the
+  KKT matrix banded: a single duration variable couples every defect).
   Neighbouring phases share their boundary node, so states and command are
   continuous through every phase change.
 
 Constraints: trapezoidal defects (C1) of the state dynamics of
 :func:`terrain_jump.model.phase_dynamics` (unsaturated eq 6: the plan must
 keep |F_m| within the limit by itself) and of the command chain
-z_d -> zdot_d -> zddot_d; the task limits of footnote 3 at every node; the
+z_d -> zdot_d -> zddot_d; the task limits of footnote 3 at every node and,
+through the cubic Hermite interpolation of state and command, at every
+interval's midpoint (limits must hold between nodes too); the
 contact conditions of each phase (below); CoM apex at the end of flight
 (m_m zdot_m + m_r zdot_r + m_f zdot_f = 0) and the hop-height condition
 z_r(apex) - z_r(0) = target. Objective (eq 14): the trapezoidal integral of the
@@ -328,6 +332,13 @@ class JumpNLP:
                 "ipopt.constr_viol_tol": 1e-6,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.linear_solver": "mumps",
+                # Measured over the paper's sweeps (bench/README.md): the affine
+                # corrector without second-order corrections cuts rigid cold starts
+                # from a median of 40 to 27 iterations and lands in lower-effort optima
+                # on both terrains (objectives within 0.5 % of the best found on
+                # average, was 11 % on rigid ground).
+                "ipopt.corrector_type": "affine",
+                "ipopt.max_soc": 0,
             }
             if warm:
                 opts.update(
