@@ -327,9 +327,11 @@ class JumpNLP:
                 "print_time": False,
                 "ipopt.max_iter": max_iter,
                 "ipopt.max_wall_time": time_limit_s,
-                "ipopt.tol": 1e-6,
+                # Scaled units: 1e-5 is 0.1 um on the hop height and on positions, far
+                # below the collocation error the planner's verification corrects.
+                "ipopt.tol": 1e-5,
                 "ipopt.acceptable_tol": 1e-4,
-                "ipopt.constr_viol_tol": 1e-6,
+                "ipopt.constr_viol_tol": 1e-5,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.linear_solver": "mumps",
                 # Measured over the paper's sweeps (bench/README.md): the affine
@@ -343,9 +345,12 @@ class JumpNLP:
             if warm:
                 opts.update(
                     {
+                        # Start at the neighbour's solution almost exactly (its
+                        # multipliers are good): 4-6 iterations instead of 6-10.
                         "ipopt.warm_start_init_point": "yes",
-                        "ipopt.warm_start_bound_push": 1e-6,
-                        "ipopt.warm_start_mult_bound_push": 1e-6,
+                        "ipopt.warm_start_bound_push": 1e-9,
+                        "ipopt.warm_start_mult_bound_push": 1e-9,
+                        "ipopt.warm_start_slack_bound_push": 1e-9,
                         "ipopt.mu_init": 1e-4,
                     }
                 )
