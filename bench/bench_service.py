@@ -100,6 +100,7 @@ def bench(args: argparse.Namespace, tmp: Path, domain: int, suite_down: threadin
 
     from planner_node import conversions
     from terrain_jump.cli_client import PlanJumpClient
+    from terrain_jump.demo import check_single_server
     from terrain_jump.params import default_params_dir
     from terrain_jump.planning_service import PlanningService, PlanRequest
 
@@ -109,6 +110,7 @@ def bench(args: argparse.Namespace, tmp: Path, domain: int, suite_down: threadin
     results: dict[str, Any] = {}
     with PlanJumpClient(node_name="bench_service", domain=domain) as client:
         client.wait_for_service(60.0, should_stop=suite_down.is_set)
+        check_single_server(client, domain)
         say("service up; waiting for the node's cache prefill (fresh cache: about a minute)")
         results["prefill_s"] = wait_for_prefill(log, suite_down)
         say(f"prefill done in {results['prefill_s']:.0f} s")
@@ -236,13 +238,15 @@ def main(argv: list[str] | None = None) -> int:
     from terrain_jump import workspace
 
     workspace.ensure_ros_environment()  # re-executes this script when needed
-    from terrain_jump.demo import SuiteError, pick_domain_id, run_with_suite, service_already_there
+    from terrain_jump.demo import SuiteError, free_domain_id, run_with_suite
 
-    domain = pick_domain_id(None)
-    if service_already_there(domain):
-        print(f"bench_service: a /plan_jump already runs on ROS_DOMAIN_ID={domain}; "
-              f"set ROS_DOMAIN_ID to a free one", file=sys.stderr)
+    found, note = free_domain_id(None)
+    if found is None:
+        print(f"bench_service: {note}", file=sys.stderr)
         return 2
+    domain = found
+    if note:
+        say(note)
     tmp = Path(tempfile.mkdtemp(prefix="bench_service_"))
     override = (
         "planner_node:\n  ros__parameters:\n"

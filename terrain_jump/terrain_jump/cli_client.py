@@ -185,6 +185,13 @@ class PlanJumpClient:
                 raise NoServiceError(no_service_message(self.domain))
             self._executor.spin_once(timeout_sec=min(poll_s, left))
 
+    def count_servers(self, settle_s: float = 0.0) -> int:
+        """How many /plan_jump servers this client sees (after ``settle_s`` of discovery)."""
+        deadline = time.monotonic() + settle_s
+        while time.monotonic() < deadline:
+            self._executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(), 0)))
+        return int(self._node.count_services(topics.PLAN_JUMP_SERVICE))
+
     def request(
         self,
         target_apex_height: float,

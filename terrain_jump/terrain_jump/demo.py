@@ -87,8 +87,13 @@ def pick_domain_id(requested: int | None) -> int:
     return 1 + os.getpid() % 100
 
 
-def service_already_there(domain: int, wait_s: float = 1.5) -> bool:
-    """Whether some /plan_jump already answers on ``domain`` (another suite)."""
+def service_already_there(domain: int, wait_s: float = 2.0) -> bool:
+    """Whether some /plan_jump already answers on ``domain`` (another suite).
+
+    DDS discovery of a running server takes from a few ms to over a second,
+    so this can miss one: :func:`check_single_server` checks again once the
+    own suite is up.
+    """
     from terrain_jump.cli_client import NoServiceError, PlanJumpClient
 
     with PlanJumpClient(node_name="terrain_jump_probe", domain=domain) as probe:
@@ -97,6 +102,41 @@ def service_already_there(domain: int, wait_s: float = 1.5) -> bool:
         except NoServiceError:
             return False
     return True
+
+
+def free_domain_id(requested: int | None, tries: int = 5) -> tuple[int | None, str]:
+    """A domain with no /plan_jump on it, and a note for the user.
+
+    An explicitly requested domain is used or refused (None); otherwise the
+    next ids are tried when the first one is taken.
+    """
+    first = pick_domain_id(requested)
+    if not service_already_there(first):
+        return first, ""
+    if requested is not None:
+        return None, (f"a /plan_jump service is already running on ROS_DOMAIN_ID={first}; "
+                      f"this starts its own suite: stop the other one or choose another id")
+    for k in range(1, tries):
+        domain = (first + 10 * k) % 100 + 1
+        if not service_already_there(domain):
+            return domain, (f"ROS_DOMAIN_ID={first} already has a /plan_jump service "
+                            f"(another suite): using ROS_DOMAIN_ID={domain}")
+    return None, f"no free ROS_DOMAIN_ID found near {first}: give one with --domain-id"
+
+
+class DuplicateServerError(RuntimeError):
+    """Another suite serves /plan_jump on the same domain."""
+
+
+def check_single_server(client: Any, domain: int, settle_s: float = 1.0) -> None:
+    """Raise DuplicateServerError when more than our own planner serves /plan_jump
+    (requests would go to both, and either answer may come back)."""
+    count = client.count_servers(settle_s)
+    if count > 1:
+        raise DuplicateServerError(
+            f"{count} /plan_jump servers on ROS_DOMAIN_ID={domain}: another suite runs on "
+            f"this domain; stop it or choose another id"
+        )
 
 
 def run_with_suite(
@@ -289,6 +329,7 @@ def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Even
             t0 = time.monotonic()
             say(f"waiting for /plan_jump on ROS_DOMAIN_ID={domain} ...")
             client.wait_for_service(args.timeout, should_stop=suite_down.is_set)
+            check_single_server(client, domain)
             say(f"/plan_jump is up ({time.monotonic() - t0:.1f} s)")
             for terrain in TERRAINS:
                 say(f"asking /plan_jump for {args.height * 1e3:.1f} mm on {terrain}"
@@ -395,12 +436,11 @@ def run(args: argparse.Namespace) -> int:
     except workspace.WorkspaceNotBuiltError as exc:
         return _error(str(exc))
 
-    domain = pick_domain_id(args.domain_id)
-    if service_already_there(domain):
-        return _error(
-            f"a /plan_jump service is already running on ROS_DOMAIN_ID={domain}; the demo "
-            f"starts its own suite: stop the other one or pick another --domain-id"
-        )
+    domain, note = free_domain_id(args.domain_id)
+    if domain is None:
+        return _error(note.replace("choose another id", "choose another --domain-id"))
+    if note:
+        say(note)
     log_root = (args.log_dir.expanduser().resolve() if args.log_dir is not None
                 else Path(tempfile.mkdtemp(prefix="terrain_jump_demo_")))
     # The demo asks two questions and stops: no background prefill competing
