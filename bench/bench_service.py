@@ -28,7 +28,7 @@ Cases:
     (cached by the prefill): the core time is microseconds, so the round
     trip is the pure service overhead;
 (b) successful warm requests (warm-started from the prefilled cache), on
-    both terrains, at 60 and 100 mm.
+    both terrains, at 60 and 80 mm.
 
 The issue's target: overhead < 10 ms.
 """
@@ -70,9 +70,9 @@ REFUSED_CASES: list[tuple[str, dict[str, Any]]] = [
 # off-grid target stored by one is not seen by the other).
 WARM_CASES: list[tuple[str, dict[str, Any]]] = [
     ("warm: rigid 60 mm", {"target": 0.06, "terrain": "rigid"}),
-    ("warm: rigid 100 mm", {"target": 0.10, "terrain": "rigid"}),
+    ("warm: rigid 80 mm", {"target": 0.08, "terrain": "rigid"}),
     ("warm: poppy_seeds 60 mm", {"target": 0.06, "terrain": "poppy_seeds"}),
-    ("warm: poppy_seeds 100 mm", {"target": 0.10, "terrain": "poppy_seeds"}),
+    ("warm: poppy_seeds 80 mm", {"target": 0.08, "terrain": "poppy_seeds"}),
 ]
 
 _LOG_TOTAL = re.compile(r"plan_jump apex .*: planned .*; ([0-9.]+) s in all")

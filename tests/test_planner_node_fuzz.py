@@ -228,7 +228,8 @@ def test_random_requests_are_all_answered_and_never_crash_the_node(
     assert plan.terrain == (terrain.strip() or DEFAULT_TERRAIN)
     assert math.isclose(plan.target_apex_height_m, target)
     assert abs(plan.predicted_apex_height_m - target) <= 0.01 * target
-    assert math.isfinite(plan.solve_time_s) and plan.iterations > 0
+    # (0 iterations is right for a warm start from the same target's solution)
+    assert math.isfinite(plan.solve_time_s) and plan.iterations >= 0 and plan.solver_status
 
 
 def test_the_node_is_still_up_and_serves_a_normal_request(
