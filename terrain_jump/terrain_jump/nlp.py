@@ -58,6 +58,12 @@ FloatArray = NDArray[np.float64]
 
 DEFAULT_NODES_PER_PHASE = 31
 LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
+# A held foot may load the grains up to their yield force: that is where the
+# optimum sits (the hardest push that does not sink the foot). A margin below it
+# moves that stretch into the penetration phase as nodes with ddot ~ 0 against
+# ddot >= 0, a degenerate corner where IPOPT crept (poppy seeds: 73 -> 41
+# iterations, objectives equal or lower, without it).
+YIELD_MARGIN_N = 0.0
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
 COMMAND_ACCEL_WEIGHT = 1e-7  # [s^4] penalty on zddot_d^2 (fixes the trapezoid's free mode)
 
@@ -267,7 +273,7 @@ class JumpNLP:
                         add(load, 0.0, 0.0, 1.0)
                     elif not first and not last:
                         add(load, LOAD_MARGIN_N, math.inf, 1.0)
-                        add(static - load, LOAD_MARGIN_N, math.inf, 1.0)
+                        add(static - load, YIELD_MARGIN_N, math.inf, 1.0)
                     else:
                         add(load, 0.0, math.inf, 1.0)
                         add(static - load, 0.0, math.inf, 1.0)
