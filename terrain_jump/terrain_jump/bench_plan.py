@@ -28,7 +28,6 @@ from terrain_jump import nlp
 from terrain_jump.params import load_model_params
 from terrain_jump.planner import plan_jump
 from terrain_jump.planning_service import PlanningService, PlanRequest
-from terrain_jump.solution_cache import SolutionCache
 
 DEFAULT_TARGETS = {
     "rigid": [round(0.03 + 0.005 * k, 3) for k in range(15)],  # 30..100 mm
@@ -101,8 +100,7 @@ def run(
         with tempfile.TemporaryDirectory() as tmp:
             service = PlanningService(params_dir=_params_dir(params_dir),
                                       default_terrain=terrain, cache_dir=Path(tmp))
-            cache = SolutionCache(Path(tmp), params, nodes)
-            cache.store_reachable(0.005, max(targets) + 0.05)
+            service.cache_for(terrain, nodes).store_reachable(0.005, max(targets) + 0.05)
             service.plan(PlanRequest(1.0, terrain))  # warm up
             refuse = []
             for _ in range(max(repeats, 5)):

@@ -31,6 +31,7 @@ REACH_START_M = 0.03
 REACH_STEP_M = 0.01
 REACH_RESOLUTION_M = 0.001
 REACH_CEILING_M = 0.4
+REACH_MISSES = 2  # failed steps in a row that end the upward search
 # Objectives further apart than this (relative) are different strategy families.
 FAMILY_TOLERANCE = 0.01
 
@@ -199,17 +200,23 @@ def find_reachable_range(
     if not first.success:
         return None
     best_ok, best_solution = REACH_START_M, first.solution
-    failed_at: float | None = None
+    failed_at: float | None = None  # the first failure above the highest success
+    misses = 0
     target = REACH_START_M
     while target < REACH_CEILING_M:
         if should_stop is not None and should_stop():
             return None
         target = round(target + REACH_STEP_M, 6)
         outcome = attempt(target, best_solution)
-        if not outcome.success:
-            failed_at = target
+        if outcome.success:
+            best_ok, best_solution, failed_at, misses = target, outcome.solution, None, 0
+            continue
+        # One failed step is not the end of the range (a solve can fail where a
+        # higher target converges): stop after REACH_MISSES failures in a row.
+        failed_at = target if failed_at is None else failed_at
+        misses += 1
+        if misses >= REACH_MISSES:
             break
-        best_ok, best_solution = target, outcome.solution
     if failed_at is not None:
         lo, hi = best_ok, failed_at
         while hi - lo > REACH_RESOLUTION_M:

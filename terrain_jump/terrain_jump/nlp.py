@@ -57,13 +57,15 @@ from terrain_jump.params import ModelParams
 FloatArray = NDArray[np.float64]
 
 DEFAULT_NODES_PER_PHASE = 31
+# Bumped whenever the NLP's variables or constraints change meaning, so stored
+# solutions of an older formulation are never used as warm starts.
+FORMULATION_VERSION = "f3"
 LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
-# A held foot may load the grains up to their yield force: that is where the
-# optimum sits (the hardest push that does not sink the foot). A margin below it
-# moves that stretch into the penetration phase as nodes with ddot ~ 0 against
-# ddot >= 0, a degenerate corner where IPOPT crept (poppy seeds: 73 -> 41
-# iterations, objectives equal or lower, without it).
-YIELD_MARGIN_N = 0.0
+# Keeps a held foot's load below the grains' yield force at interior hold nodes.
+# (0 was tried: fewer iterations on 5 targets, but over the 13 targets of the
+# benchmark cold starts took longer (median 83 vs 75 iterations) and some warm
+# starts 30-50 iterations instead of 4-7.)
+YIELD_MARGIN_N = 0.5
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
 COMMAND_ACCEL_WEIGHT = 1e-7  # [s^4] penalty on zddot_d^2 (fixes the trapezoid's free mode)
 
@@ -317,6 +319,18 @@ class JumpNLP:
         self._constraints = ca.Function("constraints", [w, target], [ca.vertcat(*g)])
         self._solvers: dict[tuple[Any, ...], ca.Function] = {}
 
+    @property
+    def structure(self) -> str:
+        """What a stored solution must match to warm-start this NLP."""
+        return (f"{FORMULATION_VERSION}-{'_'.join(self.phases)}-n{self.n}-"
+                f"v{self.n_vars}-g{len(self.lbg)}")
+
+    def accepts(self, guess: tuple[FloatArray, FloatArray, FloatArray]) -> bool:
+        """True when ``guess`` (primal, lam_x, lam_g) has this NLP's shapes."""
+        primal, lam_x, lam_g = (np.asarray(v).ravel() for v in guess)
+        return len(primal) == self.n_vars and len(lam_x) == self.n_vars and (
+            len(lam_g) == len(self.lbg))
+
     def _phase_of_node(self, j: int) -> int:
         """Phase owning node j (a boundary node belongs to the later phase)."""
         return min(j // (self.n - 1), self.n_phases - 1)
@@ -397,6 +411,8 @@ class JumpNLP:
         stroke limits of this solve (the planner's correction when the executed
         trajectory overshoots a limit between nodes).
         """
+        if guess is not None and not self.accepts(guess):
+            guess = None  # a solution of another formulation: start cold instead
         warm = guess is not None
         solver = self.solver(warm=warm, max_iter=max_iter, time_limit_s=time_limit_s)
         args: dict[str, Any] = {

@@ -139,6 +139,8 @@ def plan_jump(
                 total_time_s=time.perf_counter() - start,
             )
     problem = nlp.get_nlp(params, nodes_per_phase)
+    if guess is not None and not problem.accepts(guess):
+        guess, guess_id, target_offset_m = None, "", 0.0  # another formulation's solution
     timings: dict[str, float] = {}
     nlp_target = target_apex_height_m + target_offset_m
     total_solve = 0.0

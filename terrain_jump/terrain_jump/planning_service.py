@@ -101,7 +101,9 @@ class PlanningService:
         with self._tables_lock:
             key = (terrain, nodes)
             if key not in self._caches:
-                self._caches[key] = SolutionCache(self.cache_dir, params, nodes)
+                structure = nlp.get_nlp(params, nodes).structure  # built once, then cached
+                self._caches[key] = SolutionCache(self.cache_dir, params, nodes,
+                                                  structure=structure)
             return self._caches[key]
 
     def reachable_range(

@@ -1,9 +1,10 @@
 """Persistent cache of NLP solutions, for warm starts, and of reachable ranges.
 
-Layout (one directory per parameter set and node count, so a changed
-parameter file never warm-starts from a stale solution)::
+Layout (one directory per parameter set, node count and NLP
+formulation, so a changed parameter file or planner never warm-starts from a
+stale solution)::
 
-    <cache_dir>/<terrain>-<fingerprint>-n<nodes>/
+    <cache_dir>/<terrain>-<fingerprint>-n<nodes>-<structure>/
         target_0.06000.npz     primal, lam_x, lam_g, objective of one solution
         reachable.json         {"low_m": ..., "high_m": ...}
 
@@ -14,6 +15,7 @@ ignored and removed.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -63,9 +65,19 @@ def _atomic_write(path: Path, write: object, *, suffix: str) -> None:
 class SolutionCache:
     """Solutions of one parameter set and node count, on disk and indexed in memory."""
 
-    def __init__(self, cache_dir: str | os.PathLike[str], params: ModelParams, nodes: int):
+    def __init__(
+        self,
+        cache_dir: str | os.PathLike[str],
+        params: ModelParams,
+        nodes: int,
+        *,
+        structure: str = "",
+    ):
+        """``structure``: the NLP's :attr:`~terrain_jump.nlp.JumpNLP.structure` (solutions
+        of another formulation live elsewhere and are never offered)."""
+        suffix = f"-{hashlib.sha256(structure.encode()).hexdigest()[:8]}" if structure else ""
         self.directory = (
-            Path(cache_dir) / f"{params.terrain.name}-{params.fingerprint()}-n{nodes}"
+            Path(cache_dir) / f"{params.terrain.name}-{params.fingerprint()}-n{nodes}{suffix}"
         )
         self._lock = threading.Lock()
         self._targets: list[float] | None = None

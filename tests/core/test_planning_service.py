@@ -67,8 +67,7 @@ def test_cache_persists_across_service_instances(tmp_path):
 
 
 def test_unreachable_target_is_refused_fast_with_the_range(service):
-    params = load_model_params("rigid", PARAMS_DIR)
-    SolutionCache(service.cache_dir, params, 31).store_reachable(0.005, 0.2)
+    service.cache_for("rigid", 31).store_reachable(0.005, 0.2)
     response = service.plan(PlanRequest(0.3))
     assert not response.success
     assert "outside the reachable range on rigid: 5.0 to 200.0 mm" in response.message
@@ -88,6 +87,23 @@ def test_changed_parameters_use_another_cache(tmp_path):
     response = b.plan(PlanRequest(0.05))
     assert response.success and response.plan.warm_start_from == ""
     assert len(list(cache_dir.iterdir())) == 2
+
+
+def test_a_stored_solution_of_another_formulation_is_never_used(tmp_path):
+    """A cache written by an older planner (other NLP shapes) must not crash a warm
+    start: it lives in another directory, and a mis-shaped guess starts cold."""
+    service = PlanningService(params_dir=PARAMS_DIR, default_terrain="rigid",
+                              cache_dir=tmp_path)
+    params = load_model_params("rigid", PARAMS_DIR)
+    old = SolutionCache(tmp_path, params, 31, structure="an older formulation")
+    old.store(0.05, (np.zeros(10), np.zeros(10), np.zeros(7)), objective=1.0)
+    assert old.directory != service.cache_for("rigid", 31).directory
+    # The same mis-shaped guess put where the service looks is ignored, not fatal.
+    service.cache_for("rigid", 31).store(0.05, (np.zeros(10), np.zeros(10), np.zeros(7)),
+                                         objective=1.0)
+    response = service.plan(PlanRequest(0.05))
+    assert response.success, response.message
+    assert response.plan.iterations > 5  # solved from zeros
 
 
 def test_bad_service_configuration_is_refused(tmp_path):
