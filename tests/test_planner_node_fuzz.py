@@ -35,7 +35,7 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from terrain_jump.cli_client import PlanJumpClient  # noqa: E402
-from terrain_jump.planner import MAX_NODES, MIN_NODES  # noqa: E402
+from terrain_jump.planner import MAX_NODES, MAX_TARGET_M, MIN_NODES  # noqa: E402
 
 TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
 KNOWN_TERRAINS = ("poppy_seeds", "rigid")
@@ -177,7 +177,7 @@ requests = st.one_of(
 def expected_problem(target: float, terrain: str, n: int, limit: float) -> str | None:
     """The word the refusal must contain when the request is invalid (the node
     checks target, terrain, nodes, time limit, in that order); None if valid."""
-    if not (math.isfinite(target) and target > 0.0):
+    if not (math.isfinite(target) and 0.0 < target <= MAX_TARGET_M):
         return "target_apex_height"
     name = terrain.strip() or DEFAULT_TERRAIN
     if name not in KNOWN_TERRAINS:

@@ -37,6 +37,7 @@ VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcti
 MAX_CORRECTIONS = 3
 VERIFY_RTOL = 1e-8
 MIN_NODES, MAX_NODES = 5, 201
+MAX_TARGET_M = 10.0  # sanity bound, checked before any solve
 LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
 
 Guess = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -80,6 +81,11 @@ def check_target(target_apex_height_m: float) -> None:
     if target_apex_height_m <= 0.0:
         raise PlanningError(
             f"target apex height must be > 0 m, got {target_apex_height_m!r} m"
+        )
+    if target_apex_height_m > MAX_TARGET_M:
+        raise PlanningError(
+            f"target apex height must be at most {MAX_TARGET_M:g} m (a hop of this robot is "
+            f"centimetres), got {target_apex_height_m!r} m"
         )
 
 

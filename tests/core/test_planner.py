@@ -173,6 +173,7 @@ def test_ipopt_time_limit_is_reported_as_such(params):
         (float("inf"), "finite"),
         (0.0, "> 0"),
         (-0.05, "> 0"),
+        (1e308, "at most 10 m"),
         ("0.05", "number"),
         (True, "number"),
     ],

@@ -30,6 +30,7 @@ def service(tmp_path: Path) -> PlanningService:
         (PlanRequest(float("inf")), "finite"),
         (PlanRequest(0.0), "> 0"),
         (PlanRequest(-0.06), "> 0"),
+        (PlanRequest(1e308), "at most 10 m"),
         (PlanRequest(0.06, terrain="sand"), "unknown terrain 'sand'; known terrains: "
                                             "poppy_seeds, rigid"),
         (PlanRequest(0.06, nodes_per_phase=3), r"nodes_per_phase must be in \[5, 201\]"),
