@@ -7,7 +7,7 @@
 2. solves the NLP of :mod:`terrain_jump.nlp` from zeros (as the paper did) or
    warm-started from a cached neighbouring solution;
 3. executes the plan's command in the forward simulator (the same model,
-   integrated to 1e-8 instead of by the trapezoidal rule) and, if the hop
+   integrated adaptively to 1e-6 instead of by the trapezoidal rule) and, if the hop
    misses the target by more than ``VERIFY_TOLERANCE``, re-solves warm with
    the NLP's target shifted by the miss: the trapezoidal rule at 31 nodes per
    phase is off by 1-3 % in hop height, which this removes. The same check
@@ -35,7 +35,10 @@ from terrain_jump.simulator import SimulationResult, simulate
 
 VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcting re-solve
 MAX_CORRECTIONS = 3
-VERIFY_RTOL = 1e-8
+# The check is 0.2 % of the hop (120 um at 60 mm); at 1e-6 the simulated hop is
+# within 1e-7 m of an rtol 1e-10 run and the simulation 30-40 % faster than at 1e-8.
+VERIFY_RTOL = 1e-6
+VERIFY_ATOL = 1e-10
 MIN_NODES, MAX_NODES = 5, 201
 MAX_TARGET_M = 10.0  # sanity bound, checked before any solve
 LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
@@ -204,7 +207,7 @@ def plan_jump(
         t0 = time.perf_counter()
         # Without the current limit, so a force beyond it between nodes shows.
         simulation = simulate(params, _command_of(solution), rtol=VERIFY_RTOL,
-                              saturate_current=False)
+                              atol=VERIFY_ATOL, saturate_current=False)
         timings[f"verify_{corrections}"] = time.perf_counter() - t0
         hop = simulation.hop_height_m
         if hop is None:
