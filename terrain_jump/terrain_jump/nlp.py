@@ -59,13 +59,14 @@ FloatArray = NDArray[np.float64]
 DEFAULT_NODES_PER_PHASE = 31
 # Bumped whenever the NLP's variables or constraints change meaning, so stored
 # solutions of an older formulation are never used as warm starts.
-FORMULATION_VERSION = "f3"
+FORMULATION_VERSION = "f4"
 LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
 # Keeps a held foot's load below the grains' yield force at interior hold nodes.
-# (0 was tried: fewer iterations on 5 targets, but over the 13 targets of the
-# benchmark cold starts took longer (median 83 vs 75 iterations) and some warm
-# starts 30-50 iterations instead of 4-7.)
-YIELD_MARGIN_N = 0.5
+# Measured over the 13 poppy-seed targets from zeros: 0.5 N took a median of 73
+# iterations, 0.2 N 50 with the same objectives on average (within 0.9 % of the
+# best found; worst 1.7 % vs 3.7 %); 0-0.05 N found the best optima (within
+# 0.2 %) but took 83 and made some warm starts slow (30-50 iterations).
+YIELD_MARGIN_N = 0.2
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
 COMMAND_ACCEL_WEIGHT = 1e-7  # [s^4] penalty on zddot_d^2 (fixes the trapezoid's free mode)
 
