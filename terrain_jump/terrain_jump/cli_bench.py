@@ -9,16 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump import nlp
-
-
-def _repeats(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not 1 <= value <= 1000:
-        raise argparse.ArgumentTypeError(f"must be in [1, 1000], got {value}")
-    return value
+from terrain_jump.cli_args import int_in_range
 
 
 def add_parser(subparsers: Any) -> None:
@@ -37,7 +28,7 @@ def add_parser(subparsers: Any) -> None:
     )
     plan.add_argument("--terrain", action="append", dest="terrains", metavar="NAME",
                       help="terrain to benchmark (repeatable; default: rigid and poppy_seeds)")
-    plan.add_argument("--repeats", type=_repeats, default=3, metavar="R",
+    plan.add_argument("--repeats", type=int_in_range(1, 1000), default=3, metavar="R",
                       help="solves per target for the medians (default 3)")
     plan.add_argument("--nodes", type=int, default=nlp.DEFAULT_NODES_PER_PHASE, metavar="N",
                       help="nodes per phase (default 31)")

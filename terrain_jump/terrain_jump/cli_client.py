@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import os
 import sys
 import threading
@@ -33,6 +32,8 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump import topics
+from terrain_jump.cli_args import int_in_range, positive_float
+from terrain_jump.planner import MAX_NODES, MIN_NODES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 PROG = "terrain-jump call plan"
@@ -254,30 +255,6 @@ def answer_timeout_s(timeout_s: float, time_limit_s: float) -> float:
 # --- the subcommand ------------------------------------------------------------
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
-def _nodes(text: str) -> int:
-    from terrain_jump.planner import MAX_NODES, MIN_NODES
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value != 0 and not MIN_NODES <= value <= MAX_NODES:
-        raise argparse.ArgumentTypeError(
-            f"must be in [{MIN_NODES}, {MAX_NODES}] (0: the node's default), got {value}"
-        )
-    return value
-
-
 DESCRIPTION = """\
 Call the running planner's /plan_jump service (terrain_msgs/srv/PlanJump) over
 DDS on $ROS_DOMAIN_ID, like
@@ -308,21 +285,23 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    plan.add_argument("--height", type=_positive_float, required=True, metavar="METRES",
+    plan.add_argument("--height", type=positive_float, required=True, metavar="METRES",
                       help="target apex height: rise of the rod at the CoM apex [m]")
     plan.add_argument("--terrain", default="", metavar="NAME",
                       help="terrain profile (default: the node's default_terrain)")
-    plan.add_argument("--nodes", type=_nodes, default=0, metavar="N",
+    plan.add_argument("--nodes", type=int_in_range(MIN_NODES, MAX_NODES,
+                                                   zero_means="the node's default"),
+                      default=0, metavar="N",
                       help="collocation nodes per phase (default 0: the node's default, 31)")
     plan.add_argument("--cold", action="store_true",
                       help="cold start from zeros, as the paper did (ignore the node's cache)")
-    plan.add_argument("--time-limit", type=_positive_float, default=0.0, metavar="S",
+    plan.add_argument("--time-limit", type=positive_float, default=0.0, metavar="S",
                       help="IPOPT wall-clock limit for this solve [s] (default: the node's)")
     plan.add_argument("--out", type=Path, metavar="PLAN.json",
                       help="write the returned plan as a plan file (`terrain-jump simulate` "
                            "executes it)")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
-    plan.add_argument("--timeout", type=_positive_float, default=DEFAULT_TIMEOUT_S,
+    plan.add_argument("--timeout", type=positive_float, default=DEFAULT_TIMEOUT_S,
                       metavar="S",
                       help=f"seconds to wait for the service to appear (default "
                            f"{DEFAULT_TIMEOUT_S:g}); the answer may take this plus "

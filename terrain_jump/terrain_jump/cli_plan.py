@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump import continuation, nlp
+from terrain_jump.cli_args import int_in_range, positive_float
 from terrain_jump.errors import TerrainJumpError
 from terrain_jump.params import default_params_dir, load_model_params, terrain_names
 from terrain_jump.plan import Plan, save_plan
@@ -22,26 +23,6 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 def _error(message: str) -> int:
     print(f"terrain-jump: error: {message}", file=sys.stderr)
     return EXIT_USAGE
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
-def _nodes(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not MIN_NODES <= value <= MAX_NODES:
-        raise argparse.ArgumentTypeError(f"must be in [{MIN_NODES}, {MAX_NODES}], got {value}")
-    return value
 
 
 def parse_heights(text: str) -> list[float]:
@@ -73,7 +54,8 @@ def parse_heights(text: str) -> list[float]:
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--terrain", required=True, metavar="NAME",
                         help="terrain profile in PARAMS_DIR/terrains/ (e.g. rigid, poppy_seeds)")
-    parser.add_argument("--nodes", type=_nodes, default=nlp.DEFAULT_NODES_PER_PHASE, metavar="N",
+    parser.add_argument("--nodes", type=int_in_range(MIN_NODES, MAX_NODES),
+                        default=nlp.DEFAULT_NODES_PER_PHASE, metavar="N",
                         help=f"collocation nodes per phase (default "
                              f"{nlp.DEFAULT_NODES_PER_PHASE}, as in the paper)")
     parser.add_argument("--params-dir", type=Path, default=None, metavar="DIR",
@@ -94,13 +76,13 @@ def add_parser(subparsers: Any) -> None:
         "--cold. Exit code: 0 planned, 1 no plan (unreachable, solver failed), 2 bad input.",
     )
     _common(plan)
-    plan.add_argument("--height", type=_positive_float, required=True, metavar="METRES",
+    plan.add_argument("--height", type=positive_float, required=True, metavar="METRES",
                       help="target apex height: rise of the rod at the CoM apex [m]")
     plan.add_argument("--out", type=Path, metavar="PLAN.json",
                       help="write the plan (what `terrain-jump simulate` executes)")
     plan.add_argument("--cold", action="store_true",
                       help="start from zeros, as the paper did (ignore the solution cache)")
-    plan.add_argument("--time-limit", type=_positive_float, default=5.0, metavar="S",
+    plan.add_argument("--time-limit", type=positive_float, default=5.0, metavar="S",
                       help="IPOPT wall-clock limit per solve [s] (default 5)")
     plan.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
                       help="solution cache (default $TERRAIN_JUMP_CACHE or ~/.cache/terrain_jump)")

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import signal
 import sys
@@ -33,6 +32,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
+
+from terrain_jump.cli_args import positive_float
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 PROG = "terrain-jump demo"
@@ -257,16 +258,6 @@ class Row:
         return (hop - self.target_m) / self.target_m * 100.0
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
 def _domain(text: str) -> int:
     try:
         value = int(text)
@@ -287,13 +278,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--height", type=_positive_float, default=0.06, metavar="METRES",
+    parser.add_argument("--height", type=positive_float, default=0.06, metavar="METRES",
                         help="target apex height for both terrains [m] (default 0.06, the "
                              "paper's 60 mm)")
     parser.add_argument("--cold", action="store_true",
                         help="ask for cold starts from zeros, as the paper did (default: the "
                              "node warm-starts from its solution cache when it has one)")
-    parser.add_argument("--time-limit", type=_positive_float, default=10.0, metavar="S",
+    parser.add_argument("--time-limit", type=positive_float, default=10.0, metavar="S",
                         help="IPOPT time limit per request [s] (default 10)")
     parser.add_argument("--out-dir", type=Path, default=repo_root() / "out" / "demo",
                         metavar="DIR", help="where plots and plans go (default out/demo/)")
@@ -307,7 +298,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--domain-id", type=_domain, metavar="N",
                         help="ROS_DOMAIN_ID for the suite and the requests (default: "
                              "$ROS_DOMAIN_ID, else one of this run)")
-    parser.add_argument("--timeout", type=_positive_float, default=60.0, metavar="S",
+    parser.add_argument("--timeout", type=positive_float, default=60.0, metavar="S",
                         help="how long the planner may take to come up [s] (default 60)")
     parser.add_argument("--json", action="store_true",
                         help="also print the results as one JSON object at the end")
