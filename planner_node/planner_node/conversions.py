@@ -14,7 +14,7 @@ from builtin_interfaces.msg import Time
 from terrain_msgs.msg import JumpPlan
 from terrain_msgs.srv import PlanJump
 
-from terrain_jump.plan import Plan
+from terrain_jump.plan import NODE_ARRAYS, Plan
 
 #: Plan field -> JumpPlan field, for every field but the stamp (converted
 #: between Plan.stamp_unix_s [s since the epoch] and JumpPlan.stamp).
@@ -34,20 +34,8 @@ SCALAR_FIELDS: tuple[tuple[str, str], ...] = (
     ("parameters_yaml", "parameters_yaml"),
 )
 
-#: Sequence fields with the same name in both.
-FLOAT_ARRAY_FIELDS: tuple[str, ...] = (
-    "time",
-    "z_d",
-    "zdot_d",
-    "z_m",
-    "z_r",
-    "z_f",
-    "zdot_m",
-    "zdot_r",
-    "zdot_f",
-    "motor_force",
-    "ground_force",
-)
+#: Sequence fields with the same name in both: the plan's per-node arrays.
+FLOAT_ARRAY_FIELDS: tuple[str, ...] = NODE_ARRAYS
 INT_ARRAY_FIELDS: tuple[str, ...] = ("phase_start_index",)
 STRING_ARRAY_FIELDS: tuple[str, ...] = ("phase_names",)
 
