@@ -73,22 +73,22 @@ def check_nodes(nodes_per_phase: int) -> None:
         )
 
 
-def check_target(target_apex_height_m: float) -> None:
-    """Refuse a target that is not a finite, positive height."""
-    if isinstance(target_apex_height_m, bool) or not isinstance(
-        target_apex_height_m, (int, float, np.floating)
-    ):
-        raise PlanningError(f"target apex height must be a number, got {target_apex_height_m!r}")
-    if not math.isfinite(target_apex_height_m):
-        raise PlanningError(f"target apex height must be finite, got {target_apex_height_m!r}")
-    if target_apex_height_m <= 0.0:
+def check_target(target_apex_height_m: float, *, name: str = "target apex height") -> None:
+    """Refuse a target that is not a finite height in (0, MAX_TARGET_M] metres.
+
+    ``name`` is how the message calls the value (a request field's name, say).
+    """
+    value = target_apex_height_m
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+        raise PlanningError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise PlanningError(f"{name} must be finite, got {value!r}")
+    if value <= 0.0:
+        raise PlanningError(f"{name} must be > 0 m (the rise of the rod at apex), got {value!r}")
+    if value > MAX_TARGET_M:
         raise PlanningError(
-            f"target apex height must be > 0 m, got {target_apex_height_m!r} m"
-        )
-    if target_apex_height_m > MAX_TARGET_M:
-        raise PlanningError(
-            f"target apex height must be at most {MAX_TARGET_M:g} m (a hop of this robot is "
-            f"centimetres), got {target_apex_height_m!r} m"
+            f"{name} must be at most {MAX_TARGET_M:g} m (a hop of this robot is "
+            f"centimetres), got {value!r}"
         )
 
 

@@ -20,7 +20,7 @@ from terrain_jump import continuation, nlp
 from terrain_jump.errors import ParameterError, PlanningError, TerrainJumpError
 from terrain_jump.params import ModelParams, load_model_params, terrain_names
 from terrain_jump.plan import Plan
-from terrain_jump.planner import MAX_NODES, MAX_TARGET_M, MIN_NODES, plan_jump
+from terrain_jump.planner import MAX_NODES, MIN_NODES, check_target, plan_jump
 from terrain_jump.solution_cache import SolutionCache, default_cache_dir
 
 PREFILL_STEP_M = 0.005
@@ -128,18 +128,7 @@ class PlanningService:
 
     def _plan(self, request: PlanRequest) -> PlanResponse:
         target = request.target_apex_height_m
-        if isinstance(target, bool) or not isinstance(target, (int, float)):
-            raise PlanningError(f"target_apex_height must be a number, got {target!r}")
-        if not math.isfinite(target):
-            raise PlanningError(f"target_apex_height must be finite, got {target!r}")
-        if target <= 0.0:
-            raise PlanningError(
-                f"target_apex_height must be > 0 m (the rise of the rod at apex), got {target!r}"
-            )
-        if target > MAX_TARGET_M:
-            raise PlanningError(
-                f"target_apex_height must be at most {MAX_TARGET_M:g} m, got {target!r}"
-            )
+        check_target(target, name="target_apex_height")
         terrain = request.terrain or self.default_terrain
         known = self.known_terrains()
         if terrain not in known:
