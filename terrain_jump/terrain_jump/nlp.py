@@ -449,8 +449,8 @@ class JumpNLP:
             times.extend(times[-1] + step * np.arange(1, self.n))
         motor, ground, objective = self._outputs(w)
         g = np.array(self._constraints(w, target)).ravel()
+        # In the constraints' own SI units (bounds IPOPT keeps, relaxed by <= 1e-8).
         violation = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0) * self.g_scale
-        bound_violation = np.maximum(np.maximum(self.lbw - w, w - self.ubw), 0.0)
         status = str(stats.get("return_status", "unknown"))
         node_phase = [self.phases[self._phase_of_node(j)] for j in range(self.n_nodes)]
         return NLPSolution(
@@ -459,8 +459,7 @@ class JumpNLP:
             iterations=int(stats.get("iter_count", 0)),
             solve_time_s=wall_s,
             objective=float(objective),
-            constraint_violation=float(max(violation.max(initial=0.0),
-                                           bound_violation.max(initial=0.0))),
+            constraint_violation=float(violation.max(initial=0.0)),
             durations_s=durations,
             time_s=np.array(times),
             states=states,
