@@ -159,18 +159,19 @@ def plan_jump(
     current_guess = guess
     limit_scale = (1.0, 1.0)
     solution: nlp.NLPSolution | None = None
+
+    def failed(message: str) -> PlanOutcome:
+        return PlanOutcome(
+            False, message, solution=solution, simulation=simulation,
+            total_time_s=time.perf_counter() - start, solve_time_s=total_solve,
+            iterations=iterations, corrections=corrections, timings=timings,
+        )
+
     while True:
-        remaining = time_limit_s - total_solve
-        if remaining <= 0.0:
-            return PlanOutcome(
-                False,
+        if total_solve >= time_limit_s:
+            return failed(
                 f"time limit of {time_limit_s:g} s reached before the plan hit its target "
-                f"in simulation (IPOPT: Maximum_WallTime_Exceeded)",
-                solution=solution,
-                total_time_s=time.perf_counter() - start,
-                solve_time_s=total_solve,
-                iterations=iterations,
-                corrections=corrections,
+                f"in simulation (IPOPT: Maximum_WallTime_Exceeded)"
             )
         t0 = time.perf_counter()
         # IPOPT's own wall-time limit applies to each solve (solvers are built per
@@ -192,16 +193,7 @@ def plan_jump(
                 why = f"IPOPT hit its iteration limit of {max_iter} ({status})"
             else:
                 why = f"IPOPT did not converge ({status})"
-            return PlanOutcome(
-                False,
-                f"no plan for {target_apex_height_m * 1e3:.1f} mm on {terrain}: {why}",
-                solution=solution,
-                total_time_s=time.perf_counter() - start,
-                solve_time_s=total_solve,
-                iterations=iterations,
-                corrections=corrections,
-                timings=timings,
-            )
+            return failed(f"no plan for {target_apex_height_m * 1e3:.1f} mm on {terrain}: {why}")
         if not verify:
             break
         t0 = time.perf_counter()
@@ -210,28 +202,17 @@ def plan_jump(
                               atol=VERIFY_ATOL, saturate_current=False)
         timings[f"verify_{corrections}"] = time.perf_counter() - t0
         hop = simulation.hop_height_m
-        if hop is None:
-            miss = -target_apex_height_m
-        else:
-            miss = hop - target_apex_height_m
+        miss = (hop or 0.0) - target_apex_height_m
         force_excess, stroke_excess = _limit_excess(params, simulation, solution)
         if (abs(miss) <= VERIFY_TOLERANCE * target_apex_height_m
                 and force_excess <= 1.0 and stroke_excess <= 1.0):
             break
         if corrections >= MAX_CORRECTIONS or hop is None:
-            return PlanOutcome(
-                False,
+            return failed(
                 f"the plan for {target_apex_height_m * 1e3:.1f} mm on {terrain} reaches "
                 f"{(hop or 0.0) * 1e3:.2f} mm in simulation after {corrections} corrections"
                 f" (peak force {force_excess * params.limits.max_motor_force_n:.1f} N, "
-                f"stroke {stroke_excess * params.limits.max_actuator_stroke_m * 1e3:.1f} mm)",
-                solution=solution,
-                simulation=simulation,
-                total_time_s=time.perf_counter() - start,
-                solve_time_s=total_solve,
-                iterations=iterations,
-                corrections=corrections,
-                timings=timings,
+                f"stroke {stroke_excess * params.limits.max_actuator_stroke_m * 1e3:.1f} mm)"
             )
         nlp_target -= miss
         if force_excess > 1.0:
