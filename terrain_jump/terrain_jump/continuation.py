@@ -56,8 +56,31 @@ class SweepEntry:
         return abs(a - b) > FAMILY_TOLERANCE * max(abs(a), abs(b), 1e-12)
 
 
-def _guess_of(outcome: PlanOutcome) -> nlp.NLPSolution | None:
-    return outcome.solution if outcome.success else None
+def plan_from_neighbour(
+    params: ModelParams,
+    target_m: float,
+    neighbour: PlanOutcome | None,
+    *,
+    nodes_per_phase: int,
+    time_limit_s: float,
+) -> PlanOutcome:
+    """Plan ``target_m`` warm from a neighbour's successful outcome (its solution and
+    its NLP-target offset), or from zeros; a failed warm start gets a second chance
+    from zeros."""
+    warm = neighbour is not None and neighbour.success and neighbour.solution is not None
+    if warm:
+        assert neighbour is not None and neighbour.solution is not None
+        s = neighbour.solution
+        outcome = plan_jump(
+            params, target_m, nodes_per_phase=nodes_per_phase,
+            guess=(s.primal, s.lam_x, s.lam_g),
+            guess_id=neighbour.plan.id if neighbour.plan is not None else "",
+            time_limit_s=time_limit_s, target_offset_m=neighbour.target_offset_m,
+        )
+        if outcome.success:
+            return outcome
+    return plan_jump(params, target_m, nodes_per_phase=nodes_per_phase,
+                     time_limit_s=time_limit_s)
 
 
 def _continuation_pass(
@@ -72,27 +95,15 @@ def _continuation_pass(
 ) -> dict[float, PlanOutcome]:
     """One pass over ``heights_m`` in the given order, each warm from the previous success."""
     outcomes: dict[float, PlanOutcome] = {}
-    previous: nlp.NLPSolution | None = None
-    previous_id = ""
-    previous_offset = 0.0
+    previous: PlanOutcome | None = None  # the last success
     for k, target in enumerate(heights_m):
         if should_stop is not None and should_stop():
             break
-        guess = None if previous is None else (previous.primal, previous.lam_x, previous.lam_g)
-        outcome = plan_jump(
-            params, target, nodes_per_phase=nodes_per_phase, guess=guess,
-            guess_id=previous_id, time_limit_s=time_limit_s, target_offset_m=previous_offset,
-        )
-        if not outcome.success and guess is not None:
-            # A failed continuation step gets a second chance from zeros.
-            outcome = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
-                                time_limit_s=time_limit_s)
+        outcome = plan_from_neighbour(params, target, previous,
+                                      nodes_per_phase=nodes_per_phase, time_limit_s=time_limit_s)
         outcomes[target] = outcome
-        solution = _guess_of(outcome)
-        if solution is not None:
-            previous = solution
-            previous_offset = outcome.target_offset_m
-            previous_id = outcome.plan.id if outcome.plan is not None else ""
+        if outcome.success:
+            previous = outcome
         if progress is not None:
             status = "ok" if outcome.success else "FAILED"
             progress(f"[{label} {k + 1}/{len(heights_m)}] {params.terrain.name} "
@@ -146,7 +157,7 @@ def sweep(
                              time_limit_s=time_limit_s)
         entry = SweepEntry(target, best, cold)
         entries.append(entry)
-        solution = _guess_of(best)
+        solution = best.solution if best.success else None
         if solution is not None and cache is not None:
             cache.store(target, (solution.primal, solution.lam_x, solution.lam_g),
                         solution.objective, best.target_offset_m)
@@ -173,23 +184,14 @@ def find_reachable_range(
     The result is stored in ``cache`` if given. ``solve_lock`` is held around
     each solve (so other users of the same solvers get turns in between).
     """
-    offsets: dict[int, float] = {}  # id(solution) -> its NLP target offset
-
-    def attempt(target: float, guess_from: nlp.NLPSolution | None) -> PlanOutcome:
-        guess = None if guess_from is None else (
-            guess_from.primal, guess_from.lam_x, guess_from.lam_g)
-        offset = 0.0 if guess_from is None else offsets.get(id(guess_from), 0.0)
+    def attempt(target: float, neighbour: PlanOutcome | None) -> PlanOutcome:
         with solve_lock or nullcontext():
-            outcome = plan_jump(params, target, nodes_per_phase=nodes_per_phase, guess=guess,
-                                time_limit_s=time_limit_s, target_offset_m=offset)
-            if not outcome.success and guess is not None:
-                outcome = plan_jump(params, target, nodes_per_phase=nodes_per_phase,
-                                    time_limit_s=time_limit_s)
+            outcome = plan_from_neighbour(params, target, neighbour,
+                                          nodes_per_phase=nodes_per_phase,
+                                          time_limit_s=time_limit_s)
         if progress is not None:
             progress(f"reachability {params.terrain.name}: {target * 1e3:.1f} mm "
                      f"{'ok' if outcome.success else 'no plan'}")
-        if outcome.solution is not None:
-            offsets[id(outcome.solution)] = outcome.target_offset_m
         if outcome.success and cache is not None and outcome.solution is not None:
             s = outcome.solution
             cache.store(target, (s.primal, s.lam_x, s.lam_g), s.objective,
@@ -199,7 +201,7 @@ def find_reachable_range(
     first = attempt(REACH_START_M, None)
     if not first.success:
         return None
-    best_ok, best_solution = REACH_START_M, first.solution
+    best_ok, best = REACH_START_M, first
     failed_at: float | None = None  # the first failure above the highest success
     misses = 0
     target = REACH_START_M
@@ -207,9 +209,9 @@ def find_reachable_range(
         if should_stop is not None and should_stop():
             return None
         target = round(target + REACH_STEP_M, 6)
-        outcome = attempt(target, best_solution)
+        outcome = attempt(target, best)
         if outcome.success:
-            best_ok, best_solution, failed_at, misses = target, outcome.solution, None, 0
+            best_ok, best, failed_at, misses = target, outcome, None, 0
             continue
         # One failed step is not the end of the range (a solve can fail where a
         # higher target converges): stop after REACH_MISSES failures in a row.
@@ -223,9 +225,9 @@ def find_reachable_range(
             if should_stop is not None and should_stop():
                 return None
             mid = round(0.5 * (lo + hi), 6)
-            outcome = attempt(mid, best_solution)
+            outcome = attempt(mid, best)
             if outcome.success:
-                lo, best_solution = mid, outcome.solution
+                lo, best = mid, outcome
             else:
                 hi = mid
         best_ok = lo
