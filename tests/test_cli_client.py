@@ -20,6 +20,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("terrain_msgs.srv")
 
+from suite_support import bare_env  # noqa: E402
 from terrain_jump.plan import load_plan  # noqa: E402
 
 TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
@@ -31,15 +32,6 @@ pytestmark = [pytest.mark.ros]
 def other_domain(k: int) -> int:
     """Another domain of this run, for a suite (or none) apart from the fixture's."""
     return (DOMAIN - 1 + 37 * k) % 100 + 1
-
-
-def bare_env(domain: int = DOMAIN) -> dict[str, str]:
-    keep = ("HOME", "LANG", "LC_ALL", "TERM", "USER", "TMPDIR")
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env["PATH"] = "/usr/local/bin:/usr/bin:/bin"
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain)
-    return env
 
 
 def cli(*args: str, domain: int = DOMAIN, timeout: float = 120.0) -> subprocess.CompletedProcess:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from suite_support import bare_env  # noqa: E402
 from terrain_jump import launch_profiles, launcher
 from terrain_jump.launch_profiles import NodeSpec, Profile, ProfileError, get_profile
 
@@ -38,16 +39,6 @@ def ros_env(**extra: str) -> dict[str, str]:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
     env.update(extra)
-    return env
-
-
-def bare_env() -> dict[str, str]:
-    """An environment with nothing ROS sourced (as a fresh shell)."""
-    keep = ("HOME", "LANG", "LC_ALL", "TERM", "USER", "TMPDIR")
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env["PATH"] = "/usr/local/bin:/usr/bin:/bin"
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = ros_env()["ROS_DOMAIN_ID"]
     return env
 
 

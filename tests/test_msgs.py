@@ -19,6 +19,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from suite_support import bare_env  # noqa: E402
 from terrain_jump import workspace
 
 REPO = Path(__file__).resolve().parents[1]
@@ -262,14 +263,6 @@ def test_a_value_out_of_range_is_refused_when_fields_are_checked() -> None:
 
 
 # --- the workspace found with nothing sourced ---------------------------------
-
-
-def bare_env() -> dict[str, str]:
-    """An environment with nothing of ROS, the workspace or the venv in it."""
-    keep = ("HOME", "LANG", "LC_ALL", "TMPDIR", "ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env["PATH"] = "/usr/local/bin:/usr/bin:/bin"
-    return env
 
 
 def venv_python() -> str:

@@ -9,12 +9,10 @@ isolated Context and this run's ROS_DOMAIN_ID.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -38,26 +36,13 @@ from terrain_msgs.srv import PlanJump  # noqa: E402
 
 from planner_node import conversions  # noqa: E402
 from planner_node.qos import qos_profile  # noqa: E402
+from suite_support import Suite, bare_env, start_suite, stop_suite  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
-HAVE_PLANNER = importlib.util.find_spec("terrain_jump.planning_service") is not None
-needs_planner = pytest.mark.skipif(
-    not HAVE_PLANNER, reason="waiting for the core planner (terrain_jump.planning_service)"
-)
 
 
 def domain_id() -> int:
     return int(os.environ.get("ROS_DOMAIN_ID") or 100 + os.getpid() % 100)
-
-
-def bare_env() -> dict[str, str]:
-    keep = ("HOME", "LANG", "LC_ALL", "TERM", "USER", "TMPDIR")
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env["PATH"] = "/usr/local/bin:/usr/bin:/bin"
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain_id())
-    return env
 
 
 def sample_plan(n: int = 7) -> Plan:
@@ -207,46 +192,12 @@ def test_planner_refuses_bad_parameters_at_start_up(
 # --- the running suite --------------------------------------------------------------
 
 
-class Suite:
-    def __init__(self, proc: subprocess.Popen[str], logs: Path, out: Path) -> None:
-        self.proc, self.logs, self.out = proc, logs, out
-
-    def planner_log(self) -> str:
-        p = self.logs / "latest" / "planner_node.log"
-        return p.read_text(errors="replace") if p.exists() else ""
-
-
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Suite]:
-    if not HAVE_PLANNER:
-        pytest.skip("waiting for the core planner (terrain_jump.planning_service)")
     tmp = tmp_path_factory.mktemp("suite")
-    override = tmp / "override.yaml"
-    override.write_text(
-        f"planner_node:\n  ros__parameters:\n    cache_dir: {str(tmp / 'cache')!r}\n",
-        encoding="utf-8",
-    )
-    out_path = tmp / "launch.out"
-    with out_path.open("w") as out:
-        proc = subprocess.Popen(
-            [str(TERRAIN_JUMP), "launch", "sim", "--params", str(override),
-             "--log-dir", str(tmp / "logs")],
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            env=bare_env(),
-            text=True,
-        )
-    s = Suite(proc, tmp / "logs", out_path)
-    deadline = time.monotonic() + 60
-    while "ready:" not in s.planner_log():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            raise AssertionError(f"planner never ready:\n{out_path.read_text()}")
-        time.sleep(0.2)
+    s = start_suite(tmp, {"cache_dir": str(tmp / "cache")})
     yield s
-    if proc.poll() is None:
-        proc.kill()
-        proc.wait()
+    stop_suite(s, graceful=False)
 
 
 class Client:
@@ -291,7 +242,6 @@ def request(target: float, terrain: str = "", **fields) -> PlanJump.Request:
     return r
 
 
-@needs_planner
 def test_plan_jump_returns_a_valid_plan_and_latches_it(client: Client) -> None:
     response = client.call(client.plan_jump, request(0.06, "poppy_seeds", time_limit=30.0))
     assert response.success, response.message
@@ -312,7 +262,6 @@ def test_plan_jump_returns_a_valid_plan_and_latches_it(client: Client) -> None:
     assert got and got[-1].id == response.plan.id
 
 
-@needs_planner
 @pytest.mark.parametrize(
     ("req", "expected"),
     [
@@ -327,7 +276,6 @@ def test_bad_requests_get_a_reason_not_a_crash(client: Client, req, expected: st
     assert len(response.plan.time) == 0
 
 
-@needs_planner
 def test_a_concurrent_request_is_busy_and_parameters_stay_responsive(client: Client) -> None:
     from rcl_interfaces.srv import GetParameters
 
@@ -353,7 +301,6 @@ def test_a_concurrent_request_is_busy_and_parameters_stay_responsive(client: Cli
     assert values.values[0].string_value
 
 
-@needs_planner
 def test_parameters_are_checked_at_run_time(client: Client) -> None:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
@@ -387,7 +334,6 @@ def test_parameters_are_checked_at_run_time(client: Client) -> None:
     assert ok.successful
 
 
-@needs_planner
 def test_the_suite_stops_cleanly_on_sigint(suite: Suite, client: Client) -> None:
     # Runs last in this module (pytest keeps file order).
     suite.proc.send_signal(signal.SIGINT)

@@ -19,9 +19,6 @@ request.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -34,10 +31,10 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
+from suite_support import Suite, start_suite, stop_suite  # noqa: E402
 from terrain_jump.cli_client import PlanJumpClient  # noqa: E402
 from terrain_jump.planner import MAX_NODES, MAX_TARGET_M, MIN_NODES  # noqa: E402
 
-TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
 KNOWN_TERRAINS = ("poppy_seeds", "rigid")
 DEFAULT_TERRAIN = "poppy_seeds"  # params/planner_node.yaml
 UINT32_MAX = 2**32 - 1
@@ -51,65 +48,12 @@ RESPONSE_BOUND_S = 60.0
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-def bare_env() -> dict[str, str]:
-    """A fresh shell's environment (nothing ROS sourced), this run's DDS domain."""
-    import os
-
-    keep = ("HOME", "LANG", "LC_ALL", "TERM", "USER", "TMPDIR")
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env["PATH"] = "/usr/local/bin:/usr/bin:/bin"
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = os.environ["ROS_DOMAIN_ID"]  # set by tests/conftest.py
-    return env
-
-
-class Suite:
-    def __init__(self, proc: subprocess.Popen[str], logs: Path, out: Path) -> None:
-        self.proc, self.logs, self.out = proc, logs, out
-
-    def planner_log(self) -> str:
-        p = self.logs / "latest" / "planner_node.log"
-        return p.read_text(errors="replace") if p.exists() else ""
-
-    def planner_pid(self) -> int | None:
-        for line in self.out.read_text(errors="replace").splitlines():
-            if line.startswith("started planner_node (pid "):
-                return int(line.split("(pid ")[1].split(")")[0])
-        return None
-
-
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Suite]:
     tmp = tmp_path_factory.mktemp("fuzz_suite")
-    override = tmp / "override.yaml"
-    override.write_text(
-        "planner_node:\n  ros__parameters:\n"
-        f"    cache_dir: {str(tmp / 'cache')!r}\n"
-        "    prefill_cache: false\n",
-        encoding="utf-8",
-    )
-    out_path = tmp / "launch.out"
-    with out_path.open("w") as out:
-        proc = subprocess.Popen(
-            [str(TERRAIN_JUMP), "launch", "sim", "--params", str(override),
-             "--log-dir", str(tmp / "logs")],
-            stdout=out, stderr=subprocess.STDOUT, env=bare_env(), text=True,
-        )
-    s = Suite(proc, tmp / "logs", out_path)
-    deadline = time.monotonic() + 60
-    while "ready:" not in s.planner_log():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            raise AssertionError(f"planner never ready:\n{out_path.read_text()}")
-        time.sleep(0.2)
+    s = start_suite(tmp, {"cache_dir": str(tmp / "cache"), "prefill_cache": False})
     yield s
-    if proc.poll() is None:
-        proc.send_signal(2)  # SIGINT: the launcher stops the node cleanly
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_suite(s)  # SIGINT: the launcher stops the node cleanly
 
 
 @pytest.fixture(scope="module")
