@@ -75,13 +75,16 @@ def test_plan_text_output_names_the_result(capsys):
     ],
 )
 def test_bad_input_exits_2_with_a_clear_message(capsys, tmp_path, argv, message):
+    out_file = tmp_path / "plan.json"
+    if argv[0] == "plan" and "--out" not in argv:
+        argv = [*argv, "--out", str(out_file)]  # must stay unwritten
     with pytest.raises(SystemExit) as exc_info:
         code = main(argv)
         raise SystemExit(code)
     _, err = capsys.readouterr()
     assert exc_info.value.code == 2
     assert message in err, err
-    assert not list(tmp_path.glob("*.json"))
+    assert not out_file.exists()
 
 
 def test_unreachable_target_exits_1(capsys, tmp_path):

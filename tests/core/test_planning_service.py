@@ -72,7 +72,9 @@ def test_unreachable_target_is_refused_fast_with_the_range(service):
     response = service.plan(PlanRequest(0.3))
     assert not response.success
     assert "outside the reachable range on rigid: 5.0 to 200.0 mm" in response.message
-    assert response.total_time_s < 0.05  # no solve ran (a solve takes > 0.05 s here)
+    # No solve ran: nothing was planned, so nothing was cached.
+    assert response.plan is None
+    assert service.cache_for("rigid", 31).targets() == []
 
 
 def test_changed_parameters_use_another_cache(tmp_path):
