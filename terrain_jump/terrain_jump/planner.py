@@ -63,13 +63,14 @@ class PlanOutcome:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def check_nodes(nodes_per_phase: int) -> None:
-    """Refuse a node count outside [MIN_NODES, MAX_NODES]."""
+def check_nodes(nodes_per_phase: int, *, name: str = "nodes per phase", hint: str = "") -> None:
+    """Refuse a node count outside [MIN_NODES, MAX_NODES]; ``name`` and ``hint`` word
+    the message (a request field's name, what 0 stands for)."""
     if isinstance(nodes_per_phase, bool) or not isinstance(nodes_per_phase, (int, np.integer)):
-        raise PlanningError(f"nodes per phase must be an integer, got {nodes_per_phase!r}")
+        raise PlanningError(f"{name} must be an integer, got {nodes_per_phase!r}")
     if not MIN_NODES <= nodes_per_phase <= MAX_NODES:
         raise PlanningError(
-            f"nodes per phase must be in [{MIN_NODES}, {MAX_NODES}], got {nodes_per_phase}"
+            f"{name} must be in [{MIN_NODES}, {MAX_NODES}]{hint}, got {nodes_per_phase}"
         )
 
 

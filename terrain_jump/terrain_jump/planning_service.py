@@ -20,7 +20,7 @@ from terrain_jump import continuation, nlp
 from terrain_jump.errors import ParameterError, PlanningError, TerrainJumpError
 from terrain_jump.params import ModelParams, load_model_params, terrain_names
 from terrain_jump.plan import Plan
-from terrain_jump.planner import MAX_NODES, MIN_NODES, check_target, plan_jump
+from terrain_jump.planner import MAX_NODES, MIN_NODES, check_nodes, check_target, plan_jump
 from terrain_jump.solution_cache import SolutionCache, default_cache_dir
 
 PREFILL_STEP_M = 0.005
@@ -134,11 +134,7 @@ class PlanningService:
         if terrain not in known:
             raise PlanningError(f"unknown terrain {terrain!r}; known terrains: {', '.join(known)}")
         nodes = request.nodes_per_phase or self.default_nodes
-        if not MIN_NODES <= nodes <= MAX_NODES:
-            raise PlanningError(
-                f"nodes_per_phase must be in [{MIN_NODES}, {MAX_NODES}] (0: default "
-                f"{self.default_nodes}), got {nodes}"
-            )
+        check_nodes(nodes, name="nodes_per_phase", hint=f" (0: default {self.default_nodes})")
         time_limit = request.time_limit_s or self.default_time_limit_s
         if not (math.isfinite(time_limit) and time_limit > 0.0):
             raise PlanningError(f"time_limit must be > 0 s (0: default), got {time_limit!r}")
