@@ -7,32 +7,35 @@ Decision variables (all scaled to order one, see ``_STATE_SCALE``):
 
 * the duration T_i of each phase (free, bounded);
 * at every node: the state x = [z_m, zdot_m, z_r, zdot_r, z_f, zdot_f, e_int]
-  as a deviation from the rest state, the command (z_d, zdot_d, zddot_d),
-  and a copy of its phase's duration (chained by equalities, which keeps the
+  as a deviation from the rest state, the command (z_d, zdot_d), and a copy
+  of its phase's duration (chained by equalities, which keeps the
   KKT matrix banded: a single duration variable couples every defect).
   Neighbouring phases share their boundary node, so states and command are
   continuous through every phase change.
 
 Constraints: trapezoidal defects (C1) of the state dynamics of
 :func:`terrain_jump.model.phase_dynamics` (unsaturated eq 6: the plan must
-keep |F_m| within the limit by itself) and of the command chain
-z_d -> zdot_d -> zddot_d; the task limits of footnote 3 at every node and,
+keep |F_m| within the limit by itself) and of the command z_d' = zdot_d (so
+zdot_d is piecewise linear and zddot_d piecewise constant, (zdot_d(b) -
+zdot_d(a)) / h on each interval); the task limits of footnote 3 at every node and,
 through the cubic Hermite interpolation of state and command, at every
 interval's midpoint (limits must hold between nodes too); the
 contact conditions of each phase (below); CoM apex at the end of flight
 (m_m zdot_m + m_r zdot_r + m_f zdot_f = 0) and the hop-height condition
 z_r(apex) - z_r(0) = target. Objective (eq 14): the trapezoidal integral of the
 squared actuator velocity (zdot_m - zdot_r)^2, plus a tiny penalty on the
-command's second derivative, which the trapezoidal rule otherwise leaves free
-to alternate.
+integral of the command's squared second derivative, which fixes the mode of
+zdot_d that the trapezoidal rule otherwise leaves free to alternate.
 
 Contact conditions per phase (the ``load`` is F_s + m_f g):
 
 * ``stance`` (rigid): load >= margin at every node but the last; load = 0
   at the last (takeoff, paper section II-A).
-* ``penetration``: ddot >= 0 (one-way terrain, no restoring motion); at its
-  first node the load is at least the static granular force (the grains
-  yield), and its last node has ddot = 0 (the foot stops).
+* ``penetration``: the foot moves down (one-way terrain, no restoring
+  motion), at least ``PENETRATION_MIN_SPEED_M_PER_S`` at interior nodes (a
+  foot that stops is held, the next phase); at its first node the load is at
+  least the static granular force (the grains yield), and its last node has
+  ddot = 0 (the foot stops).
 * ``hold``: the foot is still and the load stays between 0 and the static
   granular force at its depth, with margins at interior nodes; a hold
   before flight ends with load = 0 (takeoff needs ddot = 0 and tension).
@@ -59,7 +62,7 @@ FloatArray = NDArray[np.float64]
 DEFAULT_NODES_PER_PHASE = 31
 # Bumped whenever the NLP's variables or constraints change meaning, so stored
 # solutions of an older formulation are never used as warm starts.
-FORMULATION_VERSION = "f4"
+FORMULATION_VERSION = "f5"
 LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
 # Keeps a held foot's load below the grains' yield force at interior hold nodes.
 # Measured over the 13 poppy-seed targets from zeros: 0.5 N took a median of 73
@@ -67,14 +70,28 @@ LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no gra
 # best found; worst 1.7 % vs 3.7 %); 0-0.05 N found the best optima (within
 # 0.2 %) but took 83 and made some warm starts slow (30-50 iterations).
 YIELD_MARGIN_N = 0.2
+# The same margin in a hold after the thrust (the foot has stopped in the grains). With
+# 0.2 N there, the optimiser kept pushing at exactly the yield force by stopping the foot
+# *inside* the penetration phase (ddot = 0 at ~10 nodes against ddot >= 0, a degenerate
+# corner that took IPOPT 90-112 iterations). See PENETRATION_MIN_SPEED_M_PER_S.
+YIELD_MARGIN_AFTER_THRUST_N = 0.05
+# A penetrating foot moves down at least this fast at interior nodes [m/s]: a foot that
+# stops is in the following hold, not in a penetration at rest. Measured over the 13
+# poppy-seed targets from zeros, with the margin above: median 39 iterations (was 50),
+# worst 46 (was 112), objectives within 0.7 % of the best found for every target (was
+# 1.7 %); several targets found lower-effort plans than before.
+PENETRATION_MIN_SPEED_M_PER_S = 0.01
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
-COMMAND_ACCEL_WEIGHT = 1e-7  # [s^4] penalty on zddot_d^2 (fixes the trapezoid's free mode)
+# [s^4] weight of the integral of zddot_d^2 (fixes the trapezoid's free mode of zdot_d).
+# 1e-7 made one cold rigid start (95 mm) land in a plan of twice the effort.
+COMMAND_ACCEL_WEIGHT = 3e-8
 
 # Physical size of one unit of each scaled variable.
 _STATE_SCALE = np.array([0.01, 0.3, 0.01, 0.3, 0.01, 0.3, 0.002])
-_COMMAND_SCALE = np.array([0.01, 0.3, 30.0])
+_COMMAND_SCALE = np.array([0.01, 0.3])
+_N_COMMAND = len(_COMMAND_SCALE)
 _DURATION_SCALE = 0.1
-_N_NODE = model.N_STATES + 4  # variables per node: state, command, and the duration of the
+_N_NODE = model.N_STATES + _N_COMMAND + 1  # per node: state, command, and the duration of the
 # phase of the interval starting here (copied per interval, so the KKT matrix stays banded)
 
 # Bounds on a phase's duration [s].
@@ -97,7 +114,7 @@ class NLPSolution:
     durations_s: FloatArray
     time_s: FloatArray  # node times (shared boundary nodes appear once)
     states: FloatArray  # (7, n_nodes), absolute
-    command: FloatArray  # (3, n_nodes): z_d, zdot_d, zddot_d
+    command: FloatArray  # (3, n_nodes): z_d, zdot_d, zddot_d (mean of the neighbouring intervals)
     motor_force_n: FloatArray
     ground_force_n: FloatArray
     node_phase: list[str]  # phase of each interval's left node (last node: last phase)
@@ -135,7 +152,7 @@ class JumpNLP:
 
     def _duration_index(self, j: int) -> int:
         """Index of the duration copy held by node j (the phase of interval j..j+1)."""
-        return self._node_slice(j).start + model.N_STATES + 3
+        return self._node_slice(j).start + model.N_STATES + _N_COMMAND
 
     # --- construction ---------------------------------------------------
 
@@ -152,7 +169,12 @@ class JumpNLP:
         for j in range(self.n_nodes):
             v = w[self._node_slice(j)]
             xs.append([self.rest[k] + _STATE_SCALE[k] * v[k] for k in range(model.N_STATES)])
-            us.append([_COMMAND_SCALE[k] * v[model.N_STATES + k] for k in range(3)])
+            us.append([_COMMAND_SCALE[k] * v[model.N_STATES + k] for k in range(_N_COMMAND)])
+        # zddot_d at the nodes, for the drive's acceleration feed-forward only: zdot_d is
+        # piecewise linear, so a node takes the mean slope of its two intervals.
+        # Without feed-forward the dynamics do not see it: keep each node's dynamics local.
+        zdd_nodes = self._node_command_accel(w, us)
+        uses_zdd = p.drive.acceleration_feedforward_a_s2_per_m != 0.0
 
         lbw = np.full(self.n_vars, -np.inf)
         ubw = np.full(self.n_vars, np.inf)
@@ -199,7 +221,8 @@ class JumpNLP:
             key = (j, phase)
             if key not in dyn_cache:
                 xdot, forces = model.phase_dynamics(
-                    p, phase, xs[j], us[j][0], us[j][1], us[j][2], saturate=False
+                    p, phase, xs[j], us[j][0], us[j][1], zdd_nodes[j] if uses_zdd else 0.0,
+                    saturate=False
                 )
                 dyn_cache[key] = (xdot, forces)
             return dyn_cache[key]
@@ -229,10 +252,9 @@ class JumpNLP:
                         continue  # pinned by their bounds
                     add(xs[b][k] - xs[a][k] - 0.5 * h * (fa[k] + fb[k]), 0.0, 0.0,
                         _STATE_SCALE[k])
-                # command chain z_d' = zdot_d, zdot_d' = zddot_d
-                for k in range(2):
-                    add(us[b][k] - us[a][k] - 0.5 * h * (us[a][k + 1] + us[b][k + 1]), 0.0, 0.0,
-                        _COMMAND_SCALE[k])
+                # the command z_d' = zdot_d
+                add(us[b][0] - us[a][0] - 0.5 * h * (us[a][1] + us[b][1]), 0.0, 0.0,
+                    _COMMAND_SCALE[0])
                 # Limits between nodes: at the interval midpoint, with the cubic Hermite
                 # interpolation of state and command that the drive and plant follow.
                 x_mid = [0.5 * (xs[a][k] + xs[b][k]) + h / 8.0 * (fa[k] - fb[k])
@@ -250,7 +272,7 @@ class JumpNLP:
                 ra = xs[a][1] - xs[a][3]
                 rb = xs[b][1] - xs[b][3]
                 objective += 0.5 * h * (ra**2 + rb**2)
-                objective += COMMAND_ACCEL_WEIGHT * 0.5 * h * (us[a][2] ** 2 + us[b][2] ** 2)
+                objective += COMMAND_ACCEL_WEIGHT * (us[b][1] - us[a][1]) ** 2 / h
 
             for j in nodes:
                 x = xs[j]
@@ -275,14 +297,19 @@ class JumpNLP:
                     if last and before_flight:
                         add(load, 0.0, 0.0, 1.0)
                     elif not first and not last:
+                        after_thrust = "penetration" in self.phases[:i]
                         add(load, LOAD_MARGIN_N, math.inf, 1.0)
-                        add(static - load, YIELD_MARGIN_N, math.inf, 1.0)
+                        add(static - load,
+                            YIELD_MARGIN_AFTER_THRUST_N if after_thrust else YIELD_MARGIN_N,
+                            math.inf, 1.0)
                     else:
                         add(load, 0.0, math.inf, 1.0)
                         add(static - load, 0.0, math.inf, 1.0)
                 elif phase == "penetration":
                     assert am is not None
-                    add(-x[5], 0.0, math.inf, 0.1)  # ddot >= 0
+                    if not first and not last:  # ddot >= min speed, as a bound on zdot_f
+                        k_zdot_f = self._node_slice(j).start + 5
+                        ubw[k_zdot_f] = -PENETRATION_MIN_SPEED_M_PER_S / _STATE_SCALE[5]
                     if first:
                         static = model.granular_static_force(robot, am, -x[4])
                         add(load - static, 0.0, math.inf, 1.0)  # the grains yield
@@ -308,6 +335,7 @@ class JumpNLP:
         nlp = {"x": w, "p": target, "f": objective, "g": ca.vertcat(*g)}
         self._nlp = nlp
         # Unscaled outputs at every node, for the plan.
+        self._zdd_nodes = ca.Function("zdd_nodes", [w], [ca.vertcat(*zdd_nodes)])
         motor, ground = [], []
         for j in range(self.n_nodes):
             phase = self.phases[self._phase_of_node(j)]
@@ -319,6 +347,17 @@ class JumpNLP:
         )
         self._constraints = ca.Function("constraints", [w, target], [ca.vertcat(*g)])
         self._solvers: dict[tuple[Any, ...], ca.Function] = {}
+
+    def _node_command_accel(self, w: Any, us: list[list[Any]]) -> list[Any]:
+        """zddot_d at every node: the mean slope of zdot_d over the node's intervals."""
+        slopes = []
+        for a in range(self.n_nodes - 1):
+            h = w[self._duration_index(a)] * (_DURATION_SCALE / (self.n - 1))
+            slopes.append((us[a + 1][1] - us[a][1]) / h)
+        out = [slopes[0]]
+        out += [0.5 * (slopes[j - 1] + slopes[j]) for j in range(1, self.n_nodes - 1)]
+        out.append(slopes[-1])
+        return out
 
     @property
     def structure(self) -> str:
@@ -442,7 +481,10 @@ class JumpNLP:
         )
         nodes = np.array([w[self._node_slice(j)][: _N_NODE - 1] for j in range(self.n_nodes)]).T
         states = self.rest[:, None] + _STATE_SCALE[:, None] * nodes[: model.N_STATES]
-        command = _COMMAND_SCALE[:, None] * nodes[model.N_STATES :]
+        command = np.vstack([
+            _COMMAND_SCALE[:, None] * nodes[model.N_STATES :],
+            np.array(self._zdd_nodes(w)).reshape(1, -1),
+        ])
         times = [0.0]
         for i in range(self.n_phases):
             step = durations[i] / (self.n - 1)
