@@ -294,17 +294,21 @@ class JumpNLP:
                     assert am is not None
                     static = model.granular_static_force(robot, am, -x[4])
                     before_flight = self.phases[i + 1] == "flight"
+                    after_thrust = "penetration" in self.phases[:i]
+                    interior = not first and not last
+                    low = LOAD_MARGIN_N if interior else 0.0
+                    yield_margin = 0.0
+                    if interior:
+                        yield_margin = (YIELD_MARGIN_AFTER_THRUST_N if after_thrust
+                                        else YIELD_MARGIN_N)
                     if last and before_flight:
                         add(load, 0.0, 0.0, 1.0)
-                    elif not first and not last:
-                        after_thrust = "penetration" in self.phases[:i]
-                        add(load, LOAD_MARGIN_N, math.inf, 1.0)
-                        add(static - load,
-                            YIELD_MARGIN_AFTER_THRUST_N if after_thrust else YIELD_MARGIN_N,
-                            math.inf, 1.0)
+                    elif foot_at_rest:  # the static force is a number: one two-sided row
+                        static_n = float(model.granular_static_force(robot, am, -self.rest[4]))
+                        add(load, low, static_n - yield_margin, 1.0)
                     else:
-                        add(load, 0.0, math.inf, 1.0)
-                        add(static - load, 0.0, math.inf, 1.0)
+                        add(load, low, math.inf, 1.0)
+                        add(static - load, yield_margin, math.inf, 1.0)
                 elif phase == "penetration":
                     assert am is not None
                     if not first and not last:  # ddot >= min speed, as a bound on zdot_f
