@@ -405,6 +405,13 @@ class JumpNLP:
                 # average, was 11 % on rigid ground).
                 "ipopt.corrector_type": "affine",
                 "ipopt.max_soc": 0,
+                # IPOPT scales every function whose gradient at the starting point
+                # exceeds this (default 100) down to it. Our manual scaling leaves some
+                # defects (stiff spring, drive gains) with gradients of 10-1000; at 5,
+                # cold starts need a median of 34 iterations on poppy seeds (was 43)
+                # and 21 on rigid ground (was 27), same objectives on average (3, 4
+                # and 6 measure the same; 7 and above do not).
+                "ipopt.nlp_scaling_max_gradient": 5.0,
             }
             if warm:
                 opts.update(
