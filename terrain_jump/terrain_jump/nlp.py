@@ -405,13 +405,15 @@ class JumpNLP:
                 # average, was 11 % on rigid ground).
                 "ipopt.corrector_type": "affine",
                 "ipopt.max_soc": 0,
-                # IPOPT scales every function whose gradient at the starting point
-                # exceeds this (default 100) down to it. Our manual scaling leaves some
-                # defects (stiff spring, drive gains) with gradients of 10-1000; at 5,
-                # cold starts need a median of 34 iterations on poppy seeds (was 43)
-                # and 21 on rigid ground (was 27), same objectives on average (3, 4
-                # and 6 measure the same; 7 and above do not).
-                "ipopt.nlp_scaling_max_gradient": 5.0,
+                # Row equilibration: IPOPT scales every constraint so that its largest
+                # gradient entry at the starting point is 5. Our per-row scales (see
+                # add() in _build) leave the defects of the stiff spring and the drive
+                # gains with gradients of 10-1000 and others far below 1. Measured over
+                # the paper's sweeps from zeros (bench/README.md): median 19 iterations
+                # on poppy seeds (was 43), worst 24 (was 54); rigid 18 (was 27), worst
+                # 40 (was 53); objectives as low or lower for every target. Targets of
+                # 1, 2 and 5 measure alike; 10 and IPOPT's default (off) do not.
+                "ipopt.nlp_scaling_constr_target_gradient": 5.0,
             }
             if warm:
                 opts.update(
