@@ -391,11 +391,14 @@ class JumpNLP:
                 "print_time": False,
                 "ipopt.max_iter": max_iter,
                 "ipopt.max_wall_time": time_limit_s,
-                # Scaled units: 1e-5 is 0.1 um on the hop height and on positions, far
-                # below the collocation error the planner's verification corrects.
+                # Both in the rows' own scales (see add() in _build): a violation of
+                # 1e-4 is 1 um on positions and the hop height, 30 um/s on velocities,
+                # 1 mN on forces, far below the trapezoid's 1-3 % error on the hop that
+                # the planner's verification corrects. (1e-5 cost warm starts two more
+                # iterations, 5 instead of 3, for objectives equal to 1e-4.)
                 "ipopt.tol": 1e-5,
                 "ipopt.acceptable_tol": 1e-4,
-                "ipopt.constr_viol_tol": 1e-5,
+                "ipopt.constr_viol_tol": 1e-4,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.linear_solver": "mumps",
                 # Measured over the paper's sweeps (bench/README.md): the affine
