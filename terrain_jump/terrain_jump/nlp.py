@@ -85,6 +85,8 @@ LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
 # [s^4] weight of the integral of zddot_d^2 (fixes the trapezoid's free mode of zdot_d).
 # 1e-7 made one cold rigid start (95 mm) land in a plan of twice the effort.
 COMMAND_ACCEL_WEIGHT = 3e-8
+# IPOPT's tolerance on the constraint violation, in each row's scale (see solver()).
+CONSTRAINT_VIOLATION_TOL = 1e-4
 
 # Physical size of one unit of each scaled variable.
 _STATE_SCALE = np.array([0.01, 0.3, 0.01, 0.3, 0.01, 0.3, 0.002])
@@ -398,7 +400,7 @@ class JumpNLP:
                 # iterations, 5 instead of 3, for objectives equal to 1e-4.)
                 "ipopt.tol": 1e-5,
                 "ipopt.acceptable_tol": 1e-4,
-                "ipopt.constr_viol_tol": 1e-4,
+                "ipopt.constr_viol_tol": CONSTRAINT_VIOLATION_TOL,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.linear_solver": "mumps",
                 # Measured over the paper's sweeps (bench/README.md): the affine

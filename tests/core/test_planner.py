@@ -135,7 +135,8 @@ def test_plan_carries_what_execution_and_analysis_need(params):
     assert abs(plan.predicted_apex_height_m - 0.05) <= 0.002 * 0.05
     assert abs(plan.z_r[-1] - plan.z_r[0] - 0.05) < 0.002  # the NLP's own apex
     assert plan.solver_status == "Solve_Succeeded" and plan.iterations > 0
-    assert plan.constraint_violation < 1e-5
+    # in SI units: at most the tolerance times the largest row scale (10 N, force rows)
+    assert plan.constraint_violation <= nlp.CONSTRAINT_VIOLATION_TOL * 10.0
     assert "spring_stiffness_n_per_m: 2730.0" in plan.parameters_yaml
     # The ground force at takeoff is 0 and the CoM velocity at the apex is 0.
     assert abs(plan.ground_force[plan.phase_start_index[1]]) < 1e-6
