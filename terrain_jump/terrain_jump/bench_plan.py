@@ -53,6 +53,7 @@ def run(
         problem = nlp.get_nlp(params, nodes)
         problem.solver(warm=False, max_iter=1000, time_limit_s=5.0)  # build outside timing
         problem.solver(warm=True, max_iter=1000, time_limit_s=5.0)
+        problem.solver(warm=False, max_iter=1000, time_limit_s=5.0, scaling="capped")
         targets = DEFAULT_TARGETS.get(terrain, DEFAULT_TARGETS["rigid"])
         for target in targets:
             cold_times, cold_iters = [], []

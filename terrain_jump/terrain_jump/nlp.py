@@ -88,6 +88,28 @@ COMMAND_ACCEL_WEIGHT = 3e-8
 # IPOPT's tolerance on the constraint violation, in each row's scale (see solver()).
 CONSTRAINT_VIOLATION_TOL = 1e-4
 
+# IPOPT's problem scaling (gradient-based, computed at the starting point), by name.
+# "uniform": one factor for all equality rows and one for all inequality rows, each
+# bringing the largest gradient entry of its set to 5 (nlp_scaling_constr_target_gradient).
+# For our rows (per-row scales of add() in _build, largest entries 29 and 91 at rest) it
+# weighs the objective 6x and 18x more against them. Measured over the paper's sweeps
+# from zeros (bench/README.md): median 19 iterations on poppy seeds (was 43 without it),
+# worst 24 (was 54); rigid 15 (was 27), worst 40 (was 53); objectives as low or lower for
+# every target. But it reports poppy-seed targets above 100 mm infeasible (cold and warm),
+# which the default scaling reaches. "capped": only functions with gradients above 5 are
+# scaled down to 5 (default 100): robust up to the reach (166 mm), median 34 iterations
+# from zeros on poppy seeds and 21 on rigid ground, 3-5 from a warm start.
+# Cold starts use "uniform" and fall back to "capped" when it fails; warm starts "capped".
+SCALINGS: dict[str, dict[str, Any]] = {
+    "uniform": {"ipopt.nlp_scaling_constr_target_gradient": 5.0},
+    "capped": {"ipopt.nlp_scaling_max_gradient": 5.0},
+}
+# IPOPT statuses after which a cold start is retried with the "capped" scaling.
+_RETRY_STATUSES = {
+    "Infeasible_Problem_Detected", "Maximum_Iterations_Exceeded", "Restoration_Failed",
+    "Error_In_Step_Computation", "Not_Enough_Degrees_Of_Freedom",
+}
+
 # Physical size of one unit of each scaled variable.
 _STATE_SCALE = np.array([0.01, 0.3, 0.01, 0.3, 0.01, 0.3, 0.002])
 _COMMAND_SCALE = np.array([0.01, 0.3])
@@ -124,6 +146,7 @@ class NLPSolution:
     primal: FloatArray  # scaled decision vector (for warm starts)
     lam_x: FloatArray
     lam_g: FloatArray
+    scaling_fallback: bool = False  # a cold start retried with the "capped" scaling
 
 
 class JumpNLP:
@@ -383,9 +406,19 @@ class JumpNLP:
 
     # --- solving --------------------------------------------------------
 
-    def solver(self, *, warm: bool, max_iter: int, time_limit_s: float) -> ca.Function:
-        """An IPOPT solver for this NLP (built once per option set)."""
-        key = (warm, max_iter, round(time_limit_s, 6))
+    def solver(
+        self, *, warm: bool, max_iter: int, time_limit_s: float, scaling: str | None = None
+    ) -> ca.Function:
+        """An IPOPT solver for this NLP (built once per option set).
+
+        ``scaling`` (see SCALINGS) defaults to "uniform" for cold starts and
+        "capped" for warm starts.
+        """
+        if scaling is None:
+            scaling = "capped" if warm else "uniform"
+        if scaling not in SCALINGS:
+            raise ValueError(f"unknown scaling {scaling!r}; known: {', '.join(SCALINGS)}")
+        key = (warm, max_iter, round(time_limit_s, 6), scaling)
         if key not in self._solvers:
             opts: dict[str, Any] = {
                 "ipopt.print_level": 0,
@@ -410,16 +443,8 @@ class JumpNLP:
                 # average, was 11 % on rigid ground).
                 "ipopt.corrector_type": "affine",
                 "ipopt.max_soc": 0,
-                # Row equilibration: IPOPT scales every constraint so that its largest
-                # gradient entry at the starting point is 5. Our per-row scales (see
-                # add() in _build) leave the defects of the stiff spring and the drive
-                # gains with gradients of 10-1000 and others far below 1. Measured over
-                # the paper's sweeps from zeros (bench/README.md): median 19 iterations
-                # on poppy seeds (was 43), worst 24 (was 54); rigid 18 (was 27), worst
-                # 40 (was 53); objectives as low or lower for every target. Targets of
-                # 1, 2 and 5 measure alike; 10 and IPOPT's default (off) do not.
-                "ipopt.nlp_scaling_constr_target_gradient": 5.0,
             }
+            opts.update(SCALINGS[scaling])
             if warm:
                 opts.update(
                     {
@@ -472,7 +497,6 @@ class JumpNLP:
         if guess is not None and not self.accepts(guess):
             guess = None  # a solution of another formulation: start cold instead
         warm = guess is not None
-        solver = self.solver(warm=warm, max_iter=max_iter, time_limit_s=time_limit_s)
         args: dict[str, Any] = {
             "p": target_height_m,
             "lbx": self.lbw,
@@ -485,9 +509,21 @@ class JumpNLP:
         else:
             args["x0"], args["lam_x0"], args["lam_g0"] = guess
         t0 = time.perf_counter()
+        solver = self.solver(warm=warm, max_iter=max_iter, time_limit_s=time_limit_s)
         result = solver(**args)
+        stats = dict(solver.stats())
         wall = time.perf_counter() - t0
-        stats = solver.stats()
+        if not warm and stats.get("return_status") in _RETRY_STATUSES:
+            # The "uniform" scaling sometimes misjudges a reachable target (SCALINGS):
+            # try once more with the robust one (the time limit applies to each solve).
+            first_iterations = int(stats.get("iter_count", 0))
+            solver = self.solver(warm=False, max_iter=max_iter, time_limit_s=time_limit_s,
+                                 scaling="capped")
+            result = solver(**args)
+            stats = dict(solver.stats())
+            stats["iter_count"] = first_iterations + int(stats.get("iter_count", 0))
+            stats["fallback"] = True
+            wall = time.perf_counter() - t0
         return self._unpack(result, stats, target_height_m, wall)
 
     def _unpack(
@@ -531,6 +567,7 @@ class JumpNLP:
             primal=w,
             lam_x=np.array(result["lam_x"]).ravel(),
             lam_g=np.array(result["lam_g"]).ravel(),
+            scaling_fallback=bool(stats.get("fallback", False)),
         )
 
 

@@ -153,6 +153,31 @@ def test_warm_start_from_a_neighbour_converges_in_few_iterations(params):
     assert warm.success and warm.iterations < base.iterations
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("target", [0.12, 0.15])
+def test_poppy_seed_targets_above_100_mm_plan_from_zeros(params, target):
+    # The "uniform" scaling alone calls these infeasible; the fallback reaches them.
+    outcome = plan_jump(params["poppy_seeds"], target, time_limit_s=10.0)
+    assert outcome.success, outcome.message
+    assert abs(outcome.plan.predicted_apex_height_m - target) <= 0.01 * target
+
+
+def test_a_failed_cold_start_is_retried_once_with_the_capped_scaling(params):
+    problem = nlp.get_nlp(params["rigid"])
+    solution = problem.solve(0.06, max_iter=3)
+    assert not solution.success and solution.status == "Maximum_Iterations_Exceeded"
+    assert solution.scaling_fallback and solution.iterations == 6
+    base = problem.solve(0.06)
+    warm = problem.solve(0.065, guess=(base.primal, base.lam_x, base.lam_g), max_iter=1)
+    assert not warm.success and not warm.scaling_fallback and warm.iterations == 1
+
+
+def test_unknown_scaling_is_refused(params):
+    with pytest.raises(ValueError, match="unknown scaling 'equilibrated'"):
+        nlp.get_nlp(params["rigid"]).solver(warm=False, max_iter=10, time_limit_s=1.0,
+                                            scaling="equilibrated")
+
+
 def test_target_outside_the_reachable_range_is_refused_without_solving(params):
     outcome = plan_jump(params["rigid"], 0.5, reachable=(0.005, 0.2))
     assert not outcome.success
