@@ -508,22 +508,24 @@ class JumpNLP:
             args["x0"] = self.zero_guess()
         else:
             args["x0"], args["lam_x0"], args["lam_g0"] = guess
-        t0 = time.perf_counter()
+        # IPOPT time only (building a solver on first use is not part of a solve).
         solver = self.solver(warm=warm, max_iter=max_iter, time_limit_s=time_limit_s)
+        t0 = time.perf_counter()
         result = solver(**args)
-        stats = dict(solver.stats())
         wall = time.perf_counter() - t0
+        stats = dict(solver.stats())
         if not warm and stats.get("return_status") in _RETRY_STATUSES:
             # The "uniform" scaling sometimes misjudges a reachable target (SCALINGS):
             # try once more with the robust one (the time limit applies to each solve).
             first_iterations = int(stats.get("iter_count", 0))
             solver = self.solver(warm=False, max_iter=max_iter, time_limit_s=time_limit_s,
                                  scaling="capped")
+            t0 = time.perf_counter()
             result = solver(**args)
+            wall += time.perf_counter() - t0
             stats = dict(solver.stats())
             stats["iter_count"] = first_iterations + int(stats.get("iter_count", 0))
             stats["fallback"] = True
-            wall = time.perf_counter() - t0
         return self._unpack(result, stats, target_height_m, wall)
 
     def _unpack(
