@@ -436,6 +436,13 @@ class JumpNLP:
                 "ipopt.constr_viol_tol": CONSTRAINT_VIOLATION_TOL,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.linear_solver": "mumps",
+                # No MUMPS row/column permutation and scaling of the KKT matrix (on by
+                # default, ICNTL(6) = 7 and ICNTL(8) = 77): IPOPT's scaling already
+                # balances it, and the maximum-transversal search was ~7 % of a warm
+                # start. Same iterates on both sweeps (cold and warm), 10 % less time
+                # per cold iteration, warm starts 22.5 -> 17.2 ms (poppy seeds).
+                "ipopt.mumps_permuting_scaling": 0,
+                "ipopt.mumps_scaling": 0,
                 # Measured over the paper's sweeps (bench/README.md): the affine
                 # corrector without second-order corrections cuts rigid cold starts
                 # from a median of 40 to 27 iterations and lands in lower-effort optima
