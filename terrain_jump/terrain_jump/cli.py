@@ -16,6 +16,7 @@ from collections.abc import Sequence
 SUBCOMMAND_MODULES: tuple[str, ...] = (
     "terrain_jump.cli_simulate",
     "terrain_jump.cli_plan",
+    "terrain_jump.cli_reach",
     "terrain_jump.cli_bench",
     "terrain_jump.cli_launch",
     "terrain_jump.cli_client",

@@ -112,6 +112,29 @@ class PlanningService:
         """The cached reachable range of a terrain, or None if not computed yet."""
         return self.cache_for(terrain, nodes or self.default_nodes).load_reachable()
 
+    def find_reachable_range(
+        self,
+        terrain: str,
+        nodes: int | None = None,
+        *,
+        recompute: bool = False,
+        progress: Callable[[str], None] | None = None,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> tuple[float, float] | None:
+        """The reachable range of a terrain: from the cache, or found (seconds) and cached.
+
+        None when even the lowest hop has no plan, or when stopped.
+        """
+        cache = self.cache_for(terrain, nodes or self.default_nodes)
+        if not recompute:
+            known = cache.load_reachable()
+            if known is not None:
+                return known
+        return continuation.find_reachable_range(
+            self.params_for(terrain), nodes_per_phase=nodes or self.default_nodes, cache=cache,
+            progress=progress, should_stop=should_stop, solve_lock=self._solve_lock,
+        )
+
     # --- planning -------------------------------------------------------
 
     def plan(self, request: PlanRequest) -> PlanResponse:
@@ -165,7 +188,12 @@ class PlanningService:
             s = outcome.solution
             cache.store(target, (s.primal, s.lam_x, s.lam_g), s.objective,
                         outcome.target_offset_m)
-        return PlanResponse(outcome.success, outcome.message, outcome.plan)
+        message = outcome.message
+        if not outcome.success and reachable is None and "time limit" not in message:
+            message += (f" (the reachable range on {terrain} is not known yet: "
+                        f"`terrain-jump reach --terrain {terrain}` finds it, as does the "
+                        f"planner node at start-up)")
+        return PlanResponse(outcome.success, message, outcome.plan)
 
     # --- background work ------------------------------------------------
 
@@ -191,14 +219,10 @@ class PlanningService:
                     progress(f"skipping terrain {terrain!r}: {exc}")
                 continue
             cache = self.cache_for(terrain, self.default_nodes)
-            reachable = cache.load_reachable()
+            reachable = self.find_reachable_range(terrain, progress=progress,
+                                                  should_stop=should_stop)
             if reachable is None:
-                reachable = continuation.find_reachable_range(
-                    params, nodes_per_phase=self.default_nodes, cache=cache,
-                    progress=progress, should_stop=should_stop, solve_lock=self._solve_lock,
-                )
-                if reachable is None:
-                    continue
+                continue
             low, high = reachable
             done = {round(t, 5) for t in cache.targets()}
             heights = []
