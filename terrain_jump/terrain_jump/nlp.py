@@ -94,7 +94,7 @@ CONSTRAINT_VIOLATION_TOL = 1e-4
 # For our rows (per-row scales of add() in _build, largest entries 29 and 91 at rest) it
 # weighs the objective 6x and 18x more against them. Measured over the paper's sweeps
 # from zeros (bench/README.md): median 19 iterations on poppy seeds (was 43 without it),
-# worst 24 (was 54); rigid 15 (was 27), worst 40 (was 53); objectives as low or lower for
+# worst 24 (was 54); rigid 18 (was 27), worst 40 (was 53); objectives as low or lower for
 # every target. But it reports poppy-seed targets above 100 mm infeasible (cold and warm),
 # which the default scaling reaches. "capped": only functions with gradients above 5 are
 # scaled down to 5 (default 100): robust up to the reach (166 mm), median 34 iterations
@@ -196,8 +196,8 @@ class JumpNLP:
             xs.append([self.rest[k] + _STATE_SCALE[k] * v[k] for k in range(model.N_STATES)])
             us.append([_COMMAND_SCALE[k] * v[model.N_STATES + k] for k in range(_N_COMMAND)])
         # zddot_d at the nodes, for the drive's acceleration feed-forward only: zdot_d is
-        # piecewise linear, so a node takes the mean slope of its two intervals.
-        # Without feed-forward the dynamics do not see it: keep each node's dynamics local.
+        # piecewise linear, so a node takes the mean slope of its two intervals. Without
+        # feed-forward the dynamics get 0 instead, which keeps each node's dynamics local.
         zdd_nodes = self._node_command_accel(w, us)
         uses_zdd = p.drive.acceleration_feedforward_a_s2_per_m != 0.0
 
