@@ -9,6 +9,7 @@ integration of the physics, not the NLP's trapezoidal rule.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -170,6 +171,22 @@ def test_a_failed_cold_start_is_retried_once_with_the_capped_scaling(params):
     base = problem.solve(0.06)
     warm = problem.solve(0.065, guess=(base.primal, base.lam_x, base.lam_g), max_iter=1)
     assert not warm.success and not warm.scaling_fallback and warm.iterations == 1
+
+
+def test_acceleration_feedforward_is_modelled_as_the_simulator_executes_it(params):
+    # With A_ff != 0 the NLP feeds zddot_d (mean slope of zdot_d at a node) to eq 6; the
+    # simulator differentiates the Hermite command itself. If the NLP left A_ff out, the
+    # target offset its verification needs would move by ~0.4 mm here; modelled, it
+    # stays the trapezoid's own error, the same as without feed-forward.
+    rigid = params["rigid"]
+    drive = dataclasses.replace(rigid.drive, acceleration_feedforward_a_s2_per_m=0.05)
+    with_aff = dataclasses.replace(rigid, drive=drive)
+    outcome = plan_jump(with_aff, 0.07, time_limit_s=10.0)
+    without = plan_jump(rigid, 0.07, time_limit_s=10.0)
+    assert outcome.success and without.success, outcome.message
+    sim = simulate(with_aff, command_of_plan(outcome.plan))
+    assert abs(sim.hop_height_m - 0.07) <= 0.01 * 0.07
+    assert abs(outcome.target_offset_m - without.target_offset_m) < 1e-4
 
 
 def test_unknown_scaling_is_refused(params):
