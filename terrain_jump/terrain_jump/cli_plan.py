@@ -20,7 +20,8 @@ from terrain_jump.planning_service import PlanningService, PlanRequest
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
-def _error(message: str) -> int:
+def error(message: str) -> int:
+    """Print a usage error the way every planning subcommand does; returns exit code 2."""
     print(f"terrain-jump: error: {message}", file=sys.stderr)
     return EXIT_USAGE
 
@@ -51,7 +52,8 @@ def parse_heights(text: str) -> list[float]:
     return heights
 
 
-def _common(parser: argparse.ArgumentParser) -> None:
+def add_terrain_arguments(parser: argparse.ArgumentParser, *, plot: bool = True) -> None:
+    """--terrain, --nodes, --params-dir, --json (and --plot): shared by plan, sweep, reach."""
     parser.add_argument("--terrain", required=True, metavar="NAME",
                         help="terrain profile in PARAMS_DIR/terrains/ (e.g. rigid, poppy_seeds)")
     parser.add_argument("--nodes", type=int_in_range(MIN_NODES, MAX_NODES),
@@ -62,7 +64,15 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="directory with robot.yaml and terrains/ "
                              "(default: the repo's params/)")
     parser.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
-    parser.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the result")
+    if plot:
+        parser.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the result")
+
+
+def add_cache_argument(parser: argparse.ArgumentParser) -> None:
+    """--cache-dir: where solutions and reachable ranges are kept."""
+    parser.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
+                        help="solution cache (default $TERRAIN_JUMP_CACHE or "
+                             "~/.cache/terrain_jump)")
 
 
 def add_parser(subparsers: Any) -> None:
@@ -75,7 +85,7 @@ def add_parser(subparsers: Any) -> None:
         "for the collocation error. Warm-starts from the on-disk solution cache unless "
         "--cold. Exit code: 0 planned, 1 no plan (unreachable, solver failed), 2 bad input.",
     )
-    _common(plan)
+    add_terrain_arguments(plan)
     plan.add_argument("--height", type=positive_float, required=True, metavar="METRES",
                       help="target apex height: rise of the rod at the CoM apex [m]")
     plan.add_argument("--out", type=Path, metavar="PLAN.json",
@@ -84,8 +94,7 @@ def add_parser(subparsers: Any) -> None:
                       help="start from zeros, as the paper did (ignore the solution cache)")
     plan.add_argument("--time-limit", type=positive_float, default=5.0, metavar="S",
                       help="IPOPT wall-clock limit per solve [s] (default 5)")
-    plan.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
-                      help="solution cache (default $TERRAIN_JUMP_CACHE or ~/.cache/terrain_jump)")
+    add_cache_argument(plan)
     plan.set_defaults(func=run_plan)
 
     sweep = subparsers.add_parser(
@@ -96,7 +105,7 @@ def add_parser(subparsers: Any) -> None:
         "(the paper's Fig. 6). --compare-cold also solves each target from zeros and flags "
         "where that lands in another family of local optima.",
     )
-    _common(sweep)
+    add_terrain_arguments(sweep)
     sweep.add_argument("--heights", type=parse_heights, required=True, metavar="SPEC",
                        help="START:STOP:STEP in metres (STOP included), e.g. 0.03:0.10:0.005, "
                             "or a comma-separated list")
@@ -107,7 +116,8 @@ def add_parser(subparsers: Any) -> None:
     sweep.set_defaults(func=run_sweep)
 
 
-def _check_terrain(args: argparse.Namespace) -> str | None:
+def check_terrain_arguments(args: argparse.Namespace) -> str | None:
+    """What is wrong with --terrain / --params-dir / output paths, or None."""
     params_dir = args.params_dir or default_params_dir()
     if not (params_dir / "terrains").is_dir():
         return f"no terrains/ directory in {params_dir}"
@@ -126,9 +136,9 @@ def _check_terrain(args: argparse.Namespace) -> str | None:
 
 def run_plan(args: argparse.Namespace) -> int:
     """Plan one jump and report it."""
-    problem = _check_terrain(args)
+    problem = check_terrain_arguments(args)
     if problem:
-        return _error(problem)
+        return error(problem)
     try:
         service = PlanningService(
             params_dir=args.params_dir or default_params_dir(),
@@ -140,7 +150,7 @@ def run_plan(args: argparse.Namespace) -> int:
         response = service.plan(PlanRequest(args.height, args.terrain, args.nodes, args.cold,
                                              args.time_limit))
     except TerrainJumpError as exc:
-        return _error(str(exc))
+        return error(str(exc))
     plan = response.plan
     summary: dict[str, Any] = {
         "success": response.success,
@@ -190,13 +200,13 @@ def run_plan(args: argparse.Namespace) -> int:
 
 def run_sweep(args: argparse.Namespace) -> int:
     """Plan a range of heights by continuation."""
-    problem = _check_terrain(args)
+    problem = check_terrain_arguments(args)
     if problem:
-        return _error(problem)
+        return error(problem)
     try:
         params = load_model_params(args.terrain, args.params_dir)
     except TerrainJumpError as exc:
-        return _error(str(exc))
+        return error(str(exc))
 
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)

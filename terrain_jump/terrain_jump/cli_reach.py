@@ -12,17 +12,19 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
-from terrain_jump import nlp
-from terrain_jump.cli_args import int_in_range
+from terrain_jump.cli_plan import (
+    EXIT_FAILED,
+    EXIT_OK,
+    add_cache_argument,
+    add_terrain_arguments,
+    check_terrain_arguments,
+    error,
+)
 from terrain_jump.errors import TerrainJumpError
-from terrain_jump.params import default_params_dir, terrain_names
-from terrain_jump.planner import MAX_NODES, MIN_NODES
+from terrain_jump.params import default_params_dir
 from terrain_jump.planning_service import PlanningService
-
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
 def add_parser(subparsers: Any) -> None:
@@ -36,52 +38,35 @@ def add_parser(subparsers: Any) -> None:
         "stored there, so that `terrain-jump plan` and the planner node refuse targets "
         "outside it at once. Exit code: 0 found, 1 no plan at all, 2 bad input.",
     )
-    reach.add_argument("--terrain", required=True, metavar="NAME",
-                       help="terrain profile in PARAMS_DIR/terrains/ (e.g. rigid, poppy_seeds)")
-    reach.add_argument("--nodes", type=int_in_range(MIN_NODES, MAX_NODES),
-                       default=nlp.DEFAULT_NODES_PER_PHASE, metavar="N",
-                       help=f"collocation nodes per phase (default {nlp.DEFAULT_NODES_PER_PHASE})")
-    reach.add_argument("--params-dir", type=Path, default=None, metavar="DIR",
-                       help="directory with robot.yaml and terrains/ "
-                            "(default: the repo's params/)")
-    reach.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
-                       help="solution cache "
-                            "(default $TERRAIN_JUMP_CACHE or ~/.cache/terrain_jump)")
+    add_terrain_arguments(reach, plot=False)
+    add_cache_argument(reach)
     reach.add_argument("--recompute", action="store_true",
                        help="find the range again even if the cache has it")
-    reach.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
     reach.set_defaults(func=run_reach)
 
 
 def run_reach(args: argparse.Namespace) -> int:
     """Print (and if needed find) a terrain's reachable range."""
-    params_dir = args.params_dir or default_params_dir()
-    if not (params_dir / "terrains").is_dir():
-        print(f"terrain-jump: error: no terrains/ directory in {params_dir}", file=sys.stderr)
-        return EXIT_USAGE
-    known = terrain_names(params_dir)
-    if args.terrain not in known:
-        print(f"terrain-jump: error: unknown terrain {args.terrain!r}; known terrains: "
-              f"{', '.join(known)}", file=sys.stderr)
-        return EXIT_USAGE
+    problem = check_terrain_arguments(args)
+    if problem:
+        return error(problem)
     start = time.perf_counter()
     try:
-        service = PlanningService(params_dir=params_dir, default_terrain=args.terrain,
+        service = PlanningService(params_dir=args.params_dir or default_params_dir(),
+                                  default_terrain=args.terrain,
                                   default_nodes_per_phase=args.nodes, cache_dir=args.cache_dir)
         cached = None if args.recompute else service.reachable_range(args.terrain, args.nodes)
-        if cached is None and not args.json:
-            print(f"finding the reachable range on {args.terrain} (verified plans, "
-                  f"10-30 s) ...", file=sys.stderr)
-
-        def progress(line: str) -> None:
-            print(f"  {line}", file=sys.stderr, flush=True)
-
-        found = cached or service.find_reachable_range(
-            args.terrain, args.nodes, recompute=args.recompute, progress=progress)
+        found = cached
+        if found is None:
+            if not args.json:
+                print(f"finding the reachable range on {args.terrain} (verified plans, "
+                      f"10-30 s) ...", file=sys.stderr)
+            found = service.find_reachable_range(
+                args.terrain, args.nodes, recompute=True,
+                progress=lambda line: print(f"  {line}", file=sys.stderr, flush=True))
         directory = service.cache_for(args.terrain, args.nodes).directory
     except TerrainJumpError as exc:
-        print(f"terrain-jump: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return error(str(exc))
     elapsed = time.perf_counter() - start
     if args.json:
         print(json.dumps({
