@@ -33,6 +33,7 @@ from typing import Any
 
 from terrain_jump import topics
 from terrain_jump.cli_args import int_in_range, positive_float
+from terrain_jump.plan import plan_summary
 from terrain_jump.planner import MAX_NODES, MIN_NODES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -322,25 +323,13 @@ def _error(text: str) -> int:
 
 
 def summary_of(result: CallResult, request: Any, plan: Any) -> dict[str, Any]:
-    """The JSON-ready figures of one call."""
-    msg = result.response.plan
-    ok = result.success
+    """The JSON-ready figures of one call (``plan``: the returned core Plan, or None)."""
     return {
-        "success": ok,
+        "success": result.success,
         "message": result.message,
-        "terrain": msg.terrain if ok else request.terrain,
+        "terrain": plan.terrain if plan is not None else request.terrain,
         "target_apex_height_m": request.target_apex_height,
-        "predicted_apex_height_m": msg.predicted_apex_height if ok else None,
-        "iterations": int(msg.iterations) if ok else None,
-        "solve_time_s": msg.solve_time if ok else None,
-        "solver_status": msg.solver_status if ok else None,
-        "objective": msg.objective if ok else None,
-        "constraint_violation": msg.constraint_violation if ok else None,
-        "warm_start_from": msg.warm_start_from if ok else None,
-        "plan_id": msg.id if ok else None,
-        "samples": len(msg.time),
-        "liftoff_time_s": msg.liftoff_time if ok else None,
-        "apex_time_s": msg.apex_time if ok else None,
+        **plan_summary(plan),
         "round_trip_s": result.round_trip_s,
         "service": topics.PLAN_JUMP_SERVICE,
         "ros_domain_id": domain_id(),

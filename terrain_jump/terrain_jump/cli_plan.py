@@ -13,7 +13,7 @@ from terrain_jump import continuation, nlp
 from terrain_jump.cli_args import int_in_range, positive_float
 from terrain_jump.errors import TerrainJumpError
 from terrain_jump.params import default_params_dir, load_model_params, terrain_names
-from terrain_jump.plan import Plan, save_plan
+from terrain_jump.plan import Plan, plan_summary, save_plan
 from terrain_jump.planner import MAX_NODES, MIN_NODES
 from terrain_jump.planning_service import PlanningService, PlanRequest
 
@@ -157,15 +157,8 @@ def run_plan(args: argparse.Namespace) -> int:
         "message": response.message,
         "terrain": args.terrain,
         "target_apex_height_m": args.height,
-        "predicted_apex_height_m": plan.predicted_apex_height_m if plan else None,
-        "solve_time_s": plan.solve_time_s if plan else None,
+        **plan_summary(plan),
         "total_time_s": response.total_time_s,
-        "iterations": plan.iterations if plan else None,
-        "solver_status": plan.solver_status if plan else None,
-        "objective": plan.objective if plan else None,
-        "constraint_violation": plan.constraint_violation if plan else None,
-        "warm_start_from": plan.warm_start_from if plan else None,
-        "plan_id": plan.id if plan else None,
         "out": str(args.out) if (args.out and plan) else None,
     }
     if plan is not None and args.out:

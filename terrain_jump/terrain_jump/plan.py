@@ -140,6 +140,32 @@ class Plan:
         return plan
 
 
+# Keys of a plan's figures in the `--json` outputs, and the Plan attribute of each.
+_SUMMARY_FIELDS = {
+    "predicted_apex_height_m": "predicted_apex_height_m",
+    "solve_time_s": "solve_time_s",
+    "iterations": "iterations",
+    "solver_status": "solver_status",
+    "objective": "objective",
+    "constraint_violation": "constraint_violation",
+    "warm_start_from": "warm_start_from",
+    "plan_id": "id",
+    "liftoff_time_s": "liftoff_time_s",
+    "apex_time_s": "apex_time_s",
+}
+
+
+def plan_summary(plan: Plan | None) -> dict[str, Any]:
+    """A plan's figures as `terrain-jump plan --json` and `call plan --json` report them
+    (each None, and 0 samples, when there is no plan)."""
+    out: dict[str, Any] = {
+        key: None if plan is None else getattr(plan, attr)
+        for key, attr in _SUMMARY_FIELDS.items()
+    }
+    out["samples"] = 0 if plan is None else len(plan.time)
+    return out
+
+
 def save_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     """Write a plan as JSON atomically (no half-written file on error)."""
     plan.validate()
