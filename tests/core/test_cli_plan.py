@@ -13,22 +13,13 @@ from terrain_jump.plan import load_plan
 from terrain_jump.planner import command_of_plan
 from terrain_jump.simulator import simulate
 
-
-@pytest.fixture(autouse=True)
-def _private_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("TERRAIN_JUMP_CACHE", str(tmp_path / "cache"))
+pytestmark = pytest.mark.usefixtures("private_cache")
 
 
-def run(capsys, *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_plan_json_and_plan_file_that_simulate_executes(capsys, tmp_path):
+def test_plan_json_and_plan_file_that_simulate_executes(cli, tmp_path):
     out_file = tmp_path / "p.json"
     plot = tmp_path / "p.png"
-    code, out, _ = run(capsys, "plan", "--terrain", "rigid", "--height", "0.05", "--json",
+    code, out, _ = cli("plan", "--terrain", "rigid", "--height", "0.05", "--json",
                        "--out", str(out_file), "--plot", str(plot))
     assert code == 0
     summary = json.loads(out)
@@ -43,12 +34,12 @@ def test_plan_json_and_plan_file_that_simulate_executes(capsys, tmp_path):
     sim = simulate(load_model_params("rigid"), command_of_plan(plan))
     assert abs(sim.hop_height_m - 0.05) < 0.01 * 0.05
     # And through the simulate subcommand, as a user would.
-    code, out, _ = run(capsys, "simulate", str(out_file), "--terrain", "rigid", "--json")
+    code, out, _ = cli("simulate", str(out_file), "--terrain", "rigid", "--json")
     assert code == 0 and abs(json.loads(out)["hop_height_m"] - 0.05) < 0.01 * 0.05
 
 
-def test_plan_text_output_names_the_result(capsys):
-    code, out, _ = run(capsys, "plan", "--terrain", "rigid", "--height", "0.04")
+def test_plan_text_output_names_the_result(cli):
+    code, out, _ = cli("plan", "--terrain", "rigid", "--height", "0.04")
     assert code == 0
     assert out.startswith("planned 40.0 mm on rigid: predicted")
     assert "Solve_Succeeded" in out
@@ -87,22 +78,22 @@ def test_bad_input_exits_2_with_a_clear_message(capsys, tmp_path, argv, message)
     assert not out_file.exists()
 
 
-def test_unreachable_target_exits_1(capsys, tmp_path):
+def test_unreachable_target_exits_1(cli, tmp_path):
     from terrain_jump.planning_service import PlanningService
 
     service = PlanningService(params_dir=default_params_dir(), default_terrain="rigid",
                               cache_dir=tmp_path / "cache")
     service.cache_for("rigid", 31).store_reachable(0.005, 0.2)
     out_file = tmp_path / "never.json"
-    code, out, _ = run(capsys, "plan", "--terrain", "rigid", "--height", "0.5", "--out",
+    code, out, _ = cli("plan", "--terrain", "rigid", "--height", "0.5", "--out",
                        str(out_file))
     assert code == 1
     assert "outside the reachable range on rigid: 5.0 to 200.0 mm" in out
     assert not out_file.exists()
 
 
-def test_sweep_json_table_and_plans(capsys, tmp_path):
-    code, out, err = run(capsys, "sweep", "--terrain", "rigid", "--heights", "0.04,0.05",
+def test_sweep_json_table_and_plans(cli, tmp_path):
+    code, out, err = cli("sweep", "--terrain", "rigid", "--heights", "0.04,0.05",
                          "--json", "--out-dir", str(tmp_path), "--plot", str(tmp_path / "s.png"))
     assert code == 0
     data = json.loads(out)

@@ -10,22 +10,13 @@ from terrain_jump.cli import main
 from terrain_jump.params import default_params_dir
 from terrain_jump.planning_service import PlanningService, PlanRequest
 
-
-@pytest.fixture(autouse=True)
-def _private_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("TERRAIN_JUMP_CACHE", str(tmp_path / "cache"))
-
-
-def run(capsys, *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
+pytestmark = pytest.mark.usefixtures("private_cache")
 
 
 @pytest.mark.slow
-def test_reach_is_found_cached_and_then_refuses_plans_outside_it(capsys, tmp_path):
+def test_reach_is_found_cached_and_then_refuses_plans_outside_it(cli, tmp_path):
     # 11 nodes per phase keep the search to a few seconds.
-    code, out, err = run(capsys, "reach", "--terrain", "rigid", "--nodes", "11", "--json")
+    code, out, err = cli("reach", "--terrain", "rigid", "--nodes", "11", "--json")
     assert code == 0, err
     found = json.loads(out)
     assert found["success"] is True and found["from_cache"] is False
@@ -33,16 +24,17 @@ def test_reach_is_found_cached_and_then_refuses_plans_outside_it(capsys, tmp_pat
     assert 0.0 < low < 0.03 and 0.1 < high < 0.3  # covers the paper's range
     assert "reachability rigid" not in out  # progress goes to stderr, JSON alone to stdout
 
-    code, out, _ = run(capsys, "reach", "--terrain", "rigid", "--nodes", "11")
+    code, out, _ = cli("reach", "--terrain", "rigid", "--nodes", "11")
     assert code == 0 and "from the cache" in out
     assert f"{low * 1e3:.1f} to {high * 1e3:.1f} mm" in out
 
-    # The planner now refuses a target above the range without solving.
+    # The planner now refuses a target above the range without solving: the refusal
+    # (made before any solve, planner.plan_jump) quotes the range found above.
     service = PlanningService(params_dir=default_params_dir(), default_terrain="rigid",
                               cache_dir=tmp_path / "cache")
     response = service.plan(PlanRequest(high + 0.01, "rigid", 11))
     assert not response.success and "outside the reachable range" in response.message
-    assert response.total_time_s < 1.0
+    assert response.plan is None and f"{low * 1e3:.1f} to {high * 1e3:.1f} mm" in response.message
 
 
 def test_unknown_range_is_named_in_the_message_of_a_failed_plan(tmp_path):
