@@ -322,10 +322,10 @@ class JumpNLP:
                     after_thrust = "penetration" in self.phases[:i]
                     interior = not first and not last
                     low = LOAD_MARGIN_N if interior else 0.0
-                    yield_margin = 0.0
-                    if interior:
-                        yield_margin = (YIELD_MARGIN_AFTER_THRUST_N if after_thrust
-                                        else YIELD_MARGIN_N)
+                    yield_margin = (
+                        0.0 if not interior
+                        else YIELD_MARGIN_AFTER_THRUST_N if after_thrust else YIELD_MARGIN_N
+                    )
                     if last and before_flight:
                         add(load, 0.0, 0.0, 1.0)
                     elif foot_at_rest:  # the static force is a number: one two-sided row

@@ -125,13 +125,14 @@ class PlanningService:
 
         None when even the lowest hop has no plan, or when stopped.
         """
-        cache = self.cache_for(terrain, nodes or self.default_nodes)
+        nodes = nodes or self.default_nodes
+        cache = self.cache_for(terrain, nodes)
         if not recompute:
             known = cache.load_reachable()
             if known is not None:
                 return known
         return continuation.find_reachable_range(
-            self.params_for(terrain), nodes_per_phase=nodes or self.default_nodes, cache=cache,
+            self.params_for(terrain), nodes_per_phase=nodes, cache=cache,
             progress=progress, should_stop=should_stop, solve_lock=self._solve_lock,
         )
 
