@@ -26,6 +26,11 @@ PARAMS_DIR = default_params_dir()
 RIGID_TARGETS = [round(0.03 + 0.005 * k, 3) for k in range(15)]  # 30..100 mm
 POPPY_TARGETS = [round(0.03 + 0.005 * k, 3) for k in range(13)]  # 30..90 mm
 TARGETS = {"rigid": RIGID_TARGETS, "poppy_seeds": POPPY_TARGETS}
+# Tests bound IPOPT's iterations, not its seconds: machines here differ several-fold
+# in speed, so a wall-clock limit would make the verdict depend on load. The wall
+# clock is only a guard against a hang.
+WALL_GUARD_S = 600.0
+MAX_ITER = 800  # per solve; the slowest cold start of these tests needs about 450
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +42,7 @@ def params():
 def sweeps(params):
     """Each terrain's range planned by continuation (the sweep users run)."""
     return {
-        name: continuation.sweep(params[name], TARGETS[name], time_limit_s=10.0)
+        name: continuation.sweep(params[name], TARGETS[name], time_limit_s=WALL_GUARD_S)
         for name in TARGETS
     }
 
@@ -48,7 +53,7 @@ def test_cold_start_from_zeros_converges_for_every_target(params, terrain):
     problem = nlp.get_nlp(params[terrain])
     failures = []
     for target in TARGETS[terrain]:
-        solution = problem.solve(target, time_limit_s=10.0)
+        solution = problem.solve(target, time_limit_s=WALL_GUARD_S, max_iter=MAX_ITER)
         hop = solution.states[2, -1] - solution.states[2, 0]
         if not solution.success or abs(hop - target) > 1e-6:
             failures.append((target, solution.status, hop))
@@ -158,7 +163,8 @@ def test_warm_start_from_a_neighbour_converges_in_few_iterations(params):
 @pytest.mark.parametrize("target", [0.12, 0.15])
 def test_poppy_seed_targets_above_100_mm_plan_from_zeros(params, target):
     # The "uniform" scaling alone calls these infeasible; the fallback reaches them.
-    outcome = plan_jump(params["poppy_seeds"], target, time_limit_s=10.0)
+    outcome = plan_jump(params["poppy_seeds"], target, time_limit_s=WALL_GUARD_S,
+                        max_iter=MAX_ITER)
     assert outcome.success, outcome.message
     assert abs(outcome.plan.predicted_apex_height_m - target) <= 0.01 * target
 
@@ -181,8 +187,8 @@ def test_acceleration_feedforward_is_modelled_as_the_simulator_executes_it(param
     rigid = params["rigid"]
     drive = dataclasses.replace(rigid.drive, acceleration_feedforward_a_s2_per_m=0.05)
     with_aff = dataclasses.replace(rigid, drive=drive)
-    outcome = plan_jump(with_aff, 0.07, time_limit_s=10.0)
-    without = plan_jump(rigid, 0.07, time_limit_s=10.0)
+    outcome = plan_jump(with_aff, 0.07, time_limit_s=WALL_GUARD_S)
+    without = plan_jump(rigid, 0.07, time_limit_s=WALL_GUARD_S)
     assert outcome.success and without.success, outcome.message
     sim = simulate(with_aff, command_of_plan(outcome.plan))
     assert abs(sim.hop_height_m - 0.07) <= 0.01 * 0.07
