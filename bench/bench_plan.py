@@ -5,7 +5,7 @@ The same as `terrain-jump bench plan`; see terrain_jump/bench_plan.py.
 
 import sys
 
-from terrain_jump.cli import main
+from terrain_jump.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main(["bench", "plan", *sys.argv[1:]]))

@@ -34,9 +34,9 @@ except ModuleNotFoundError:  # run from a checkout without the venv
 
 import numpy as np
 
-from terrain_jump import simulator
 from terrain_jump.commands import HermiteCommand
 from terrain_jump.params import load_model_params
+from terrain_jump.simulation import simulator
 
 TARGET_MS = 50.0
 RTOL = 1e-8

@@ -6,7 +6,7 @@
   (TERRAIN_JUMP_TEST_DOMAIN_ID overrides the id).
 - Run without the ROS workspace's environment (``.venv/bin/pytest`` with
   nothing sourced), pytest re-executes itself once with it
-  (terrain_jump.workspace.ensure_ros_environment), when the workspace is built.
+  (terrain_jump.suite.workspace.ensure_ros_environment), when the workspace is built.
 - Fixtures: ``ros_domain_id``, ``ros_context`` (an isolated rclpy Context on
   that domain, shut down after the test) and ``spin_in_thread`` (spins an
   executor in a daemon thread until the test ends).
@@ -31,7 +31,7 @@ _WORKSPACE_PROBLEM: str | None = None
 def pytest_configure(config: pytest.Config) -> None:
     """Re-execute pytest with the workspace's environment when it lacks it."""
     global _WORKSPACE_PROBLEM
-    from terrain_jump import workspace
+    from terrain_jump.suite import workspace
 
     try:
         ws = workspace.find_workspace()

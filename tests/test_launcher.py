@@ -24,8 +24,8 @@ from pathlib import Path
 import pytest
 
 from suite_support import bare_env  # noqa: E402
-from terrain_jump import launch_profiles, launcher
-from terrain_jump.launch_profiles import NodeSpec, Profile, ProfileError, get_profile
+from terrain_jump.suite import launcher, profiles
+from terrain_jump.suite.profiles import NodeSpec, Profile, ProfileError, get_profile
 
 REPO = Path(__file__).resolve().parents[1]
 NODES = Path(__file__).resolve().parent / "nodes"
@@ -55,7 +55,7 @@ def write_params(path: Path, name: str, **params: object) -> Path:
 
 
 def test_sim_is_the_default_profile_and_lists_the_planner() -> None:
-    profile = get_profile(launch_profiles.DEFAULT_PROFILE)
+    profile = get_profile(profiles.DEFAULT_PROFILE)
     assert profile.name == "sim"
     assert [n.name for n in profile.nodes] == ["planner_node"]
     for node in profile.nodes:

@@ -1,7 +1,7 @@
 """terrain_msgs as built in ros2_ws: every type imports, round-trips through
 CDR serialization with its fields preserved, and the installed share/ holds
 the interface files (rosbag2 reads the .msg text from there). Also: a bare
-venv interpreter finds the workspace by itself (terrain_jump.workspace).
+venv interpreter finds the workspace by itself (terrain_jump.suite.workspace).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from suite_support import bare_env  # noqa: E402
-from terrain_jump import workspace
+from terrain_jump.suite import workspace
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "terrain_msgs"
@@ -272,7 +272,7 @@ def venv_python() -> str:
 
 def test_a_bare_venv_interpreter_finds_the_workspace_by_itself() -> None:
     code = (
-        "from terrain_jump.workspace import ensure_ros_environment\n"
+        "from terrain_jump.suite.workspace import ensure_ros_environment\n"
         "ensure_ros_environment()\n"
         "import os, rclpy, terrain_msgs.msg\n"
         "from rclpy.serialization import serialize_message\n"
@@ -298,9 +298,9 @@ def test_the_environment_for_child_processes_runs_a_node_executable() -> None:
         env=env, capture_output=True, text=True, timeout=60,
     )
     assert out.returncode == 0 and "imported" in out.stdout, out.stderr
-    # python -m terrain_jump.workspace CMD runs CMD in that environment
+    # python -m terrain_jump.suite.workspace CMD runs CMD in that environment
     out = subprocess.run(
-        [venv_python(), "-m", "terrain_jump.workspace", "--", "python", "-c",
+        [venv_python(), "-m", "terrain_jump.suite.workspace", "--", "python", "-c",
          "import terrain_msgs.srv; print('ran')"],
         env=bare_env(), capture_output=True, text=True, timeout=60,
     )

@@ -34,9 +34,9 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from terrain_msgs.msg import JumpPlan  # noqa: E402
 from terrain_msgs.srv import PlanJump  # noqa: E402
 
-from planner_node import conversions  # noqa: E402
-from planner_node.qos import qos_profile  # noqa: E402
 from suite_support import Suite, bare_env, start_suite, stop_suite  # noqa: E402
+from terrain_jump.ros import conversions  # noqa: E402
+from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -149,13 +149,13 @@ def test_latched_plan_qos_is_reliable_transient_local_keep_last_1() -> None:
 
 
 def planner_executable() -> Path:
-    from terrain_jump import launcher, workspace
+    from terrain_jump.suite import launcher, workspace
 
     return launcher.find_executable("planner_node", "planner_node", workspace.ros_environment())
 
 
 def run_planner(tmp_path: Path, yaml_text: str) -> subprocess.CompletedProcess[str]:
-    from terrain_jump import workspace
+    from terrain_jump.suite import workspace
 
     params = tmp_path / "p.yaml"
     params.write_text(yaml_text, encoding="utf-8")

@@ -32,8 +32,8 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from suite_support import Suite, start_suite, stop_suite  # noqa: E402
-from terrain_jump.cli_client import PlanJumpClient  # noqa: E402
-from terrain_jump.planner import MAX_NODES, MAX_TARGET_M, MIN_NODES  # noqa: E402
+from terrain_jump.cli.call import PlanJumpClient  # noqa: E402
+from terrain_jump.planning.planner import MAX_NODES, MAX_TARGET_M, MIN_NODES  # noqa: E402
 
 KNOWN_TERRAINS = ("poppy_seeds", "rigid")
 DEFAULT_TERRAIN = "poppy_seeds"  # params/planner_node.yaml
@@ -144,7 +144,7 @@ def expected_problem(target: float, terrain: str, n: int, limit: float) -> str |
 def test_random_requests_are_all_answered_and_never_crash_the_node(
     client: PlanJumpClient, suite: Suite, fields: dict[str, object]
 ) -> None:
-    from planner_node import conversions
+    from terrain_jump.ros import conversions
 
     target, terrain = float(fields["target"]), str(fields["terrain"])  # type: ignore[arg-type]
     n, limit = int(fields["n"]), float(fields["limit"])  # type: ignore[call-overload,arg-type]

@@ -1,6 +1,6 @@
 """The planner node: serves /plan_jump and latches the latest plan on /jump_plan.
 
-Thin rclpy glue around ``terrain_jump.planning_service.PlanningService`` (the
+Thin rclpy glue around ``terrain_jump.planning.service.PlanningService`` (the
 core planner; no physics or optimisation here).
 
 Threading: the /plan_jump callback runs in a ReentrantCallbackGroup on a
@@ -46,9 +46,15 @@ from rclpy.node import Node
 from terrain_msgs.msg import JumpPlan
 from terrain_msgs.srv import PlanJump
 
-from planner_node import conversions
-from planner_node.qos import qos_profile
 from terrain_jump import topics
+from terrain_jump.planning.request import (
+    DEFAULT_NODES_PER_PHASE,
+    DEFAULT_TIME_LIMIT_S,
+    NODES_PER_PHASE_RANGE,
+    TIME_LIMIT_RANGE_S,
+)
+from terrain_jump.ros import conversions
+from terrain_jump.ros.qos import qos_profile
 
 NODE_NAME = "planner_node"
 
@@ -108,20 +114,20 @@ PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
         ),
     ),
     "default_nodes_per_phase": (
-        31,
+        DEFAULT_NODES_PER_PHASE,
         _descriptor(
             "[-] Collocation nodes per phase when a request leaves nodes_per_phase 0 "
             "(the paper uses 31).",
             ParameterType.PARAMETER_INTEGER,
-            int_range=(5, 201),
+            int_range=NODES_PER_PHASE_RANGE,
         ),
     ),
     "default_time_limit_s": (
-        2.0,
+        DEFAULT_TIME_LIMIT_S,
         _descriptor(
             "[s] IPOPT wall-clock limit per solve when a request leaves time_limit 0.",
             ParameterType.PARAMETER_DOUBLE,
-            float_range=(0.01, 60.0),
+            float_range=TIME_LIMIT_RANGE_S,
         ),
     ),
     "cache_dir": (
@@ -209,12 +215,12 @@ class PlannerNode(Node):
 
     def _make_planning_service(self) -> Any:
         try:
-            from terrain_jump.params import default_params_dir
-            from terrain_jump.planning_service import PlanningService
+            from terrain_jump.planning.service import PlanningService
+            from terrain_jump.resources import default_params_dir
         except ImportError as exc:
             raise StartupError(
                 f"cannot import the core planner ({exc}); the node needs the terrain_jump "
-                f"package with terrain_jump.planning_service and terrain_jump.params, "
+                f"package with terrain_jump.planning.service and terrain_jump.params, "
                 f"installed in the Python that runs this node ({sys.executable})"
             ) from exc
 
@@ -265,7 +271,7 @@ class PlannerNode(Node):
 
     # -- /plan_jump ----------------------------------------------------------
     def _make_request(self, request: PlanJump.Request) -> Any:
-        from terrain_jump.planning_service import PlanRequest
+        from terrain_jump.planning.service import PlanRequest
 
         terrain = request.terrain.strip() or str(self.get_parameter("default_terrain").value)
         nodes = int(request.nodes_per_phase) or int(

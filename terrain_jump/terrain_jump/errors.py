@@ -25,3 +25,7 @@ class CommandError(TerrainJumpError, ValueError):
 
 class PlanningError(TerrainJumpError):
     """A planning request that cannot be served (bad request, unreachable target)."""
+
+
+class ResourceError(TerrainJumpError, FileNotFoundError):
+    """A file the suite needs (parameters, message definitions) cannot be found."""

@@ -24,6 +24,7 @@ from typing import Any
 import yaml
 
 from terrain_jump.errors import ParameterError, UnknownTerrainError
+from terrain_jump.resources import default_params_dir
 
 # --- units -----------------------------------------------------------------
 
@@ -281,14 +282,6 @@ class ModelParams:
 
 
 # --- loading ---------------------------------------------------------------
-
-
-def default_params_dir() -> Path:
-    """The ``params/`` directory: $TERRAIN_JUMP_PARAMS, else the repository's own."""
-    env = os.environ.get("TERRAIN_JUMP_PARAMS")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "params"
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import pytest
 
-from terrain_jump.cli import main
+from terrain_jump.cli.main import main
 
 
 @pytest.fixture

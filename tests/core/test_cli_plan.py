@@ -6,12 +6,13 @@ import json
 
 import pytest
 
-from terrain_jump.cli import main
-from terrain_jump.cli_plan import parse_heights
-from terrain_jump.params import default_params_dir, load_model_params
+from terrain_jump.cli.main import main
+from terrain_jump.cli.plan import parse_heights
+from terrain_jump.params import load_model_params
 from terrain_jump.plan import load_plan
-from terrain_jump.planner import command_of_plan
-from terrain_jump.simulator import simulate
+from terrain_jump.planning.planner import command_of_plan
+from terrain_jump.resources import default_params_dir
+from terrain_jump.simulation.simulator import simulate
 
 pytestmark = pytest.mark.usefixtures("private_cache")
 
@@ -79,7 +80,7 @@ def test_bad_input_exits_2_with_a_clear_message(capsys, tmp_path, argv, message)
 
 
 def test_unreachable_target_exits_1(cli, tmp_path):
-    from terrain_jump.planning_service import PlanningService
+    from terrain_jump.planning.service import PlanningService
 
     service = PlanningService(params_dir=default_params_dir(), default_terrain="rigid",
                               cache_dir=tmp_path / "cache")
@@ -134,7 +135,7 @@ def test_planner_works_without_ros(tmp_path):
     code = (
         "import sys; sys.modules['rclpy'] = None\n"
         "from terrain_jump.params import load_model_params\n"
-        "from terrain_jump.planner import plan_jump\n"
+        "from terrain_jump.planning.planner import plan_jump\n"
         "o = plan_jump(load_model_params('rigid'), 0.05)\n"
         "print(o.success)\n"
     )

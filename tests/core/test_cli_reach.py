@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from terrain_jump.cli import main
-from terrain_jump.params import default_params_dir
-from terrain_jump.planning_service import PlanningService, PlanRequest
+from terrain_jump.cli.main import main
+from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.resources import default_params_dir
 
 pytestmark = pytest.mark.usefixtures("private_cache")
 

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from terrain_jump.cli import main
-from terrain_jump.cli_simulate import UsageError, parse_command_spec, parse_scales
+from terrain_jump.cli.main import main
+from terrain_jump.cli.simulate import UsageError, parse_command_spec, parse_scales
 from terrain_jump.commands import HermiteCommand
 from terrain_jump.params import load_model_params
 from terrain_jump.plan import Plan, save_plan
-from terrain_jump.simulator import simulate
+from terrain_jump.simulation.simulator import simulate
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[2] / "terrain_jump"
 SINE = "sine:amplitude=20mm,frequency=10,cycles=1"
@@ -302,7 +302,7 @@ def test_subprocess_exit_codes(tmp_path: Path) -> None:
 
 
 def test_phase_spans_tile_the_time_axis() -> None:
-    from terrain_jump.plots import phase_spans
+    from terrain_jump.plots.simulation import phase_spans
 
     t = [0.0, 0.1, 0.2, 0.2, 0.3, 0.4]
     phases = ["hold", "hold", "hold", "penetration", "penetration", "flight"]
@@ -314,7 +314,7 @@ def test_phase_spans_tile_the_time_axis() -> None:
 
 
 def test_plot_functions_write_files(tmp_path: Path, direct_rigid) -> None:
-    from terrain_jump.plots import plot_comparison, plot_simulation
+    from terrain_jump.plots.simulation import plot_comparison, plot_simulation
 
     grains = simulate(load_model_params("poppy_seeds"), sine_command())
     one = plot_simulation(grains, tmp_path / "one.png", title="grains",
@@ -329,7 +329,7 @@ def test_plot_functions_write_files(tmp_path: Path, direct_rigid) -> None:
 
 
 def test_failed_save_leaves_nothing(tmp_path: Path, direct_rigid) -> None:
-    from terrain_jump.plots import plot_simulation
+    from terrain_jump.plots.simulation import plot_simulation
 
     with pytest.raises(ValueError):  # matplotlib: unsupported format
         plot_simulation(direct_rigid, tmp_path / "out.xyz")

@@ -17,13 +17,13 @@ import yaml
 from terrain_jump.errors import ParameterError, UnknownTerrainError
 from terrain_jump.params import (
     ModelParams,
-    default_params_dir,
     load_model_params,
     load_robot_file,
     load_terrain,
     load_terrain_file,
     terrain_names,
 )
+from terrain_jump.resources import default_params_dir
 
 REPO_PARAMS = Path(__file__).resolve().parents[2] / "params"
 

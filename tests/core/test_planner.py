@@ -15,11 +15,12 @@ import math
 import numpy as np
 import pytest
 
-from terrain_jump import continuation, nlp
 from terrain_jump.errors import PlanningError
-from terrain_jump.params import default_params_dir, load_model_params
-from terrain_jump.planner import command_of_plan, plan_jump
-from terrain_jump.simulator import simulate
+from terrain_jump.params import load_model_params
+from terrain_jump.planning import continuation, nlp
+from terrain_jump.planning.planner import command_of_plan, plan_jump
+from terrain_jump.resources import default_params_dir
+from terrain_jump.simulation.simulator import simulate
 
 PARAMS_DIR = default_params_dir()
 # The paper's tested ranges (section V), 5 mm steps.

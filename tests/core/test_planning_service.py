@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from terrain_jump.errors import ParameterError
-from terrain_jump.params import default_params_dir, load_model_params
-from terrain_jump.planning_service import PlanningService, PlanRequest
-from terrain_jump.solution_cache import SolutionCache
+from terrain_jump.params import load_model_params
+from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.planning.solution_cache import SolutionCache
+from terrain_jump.resources import default_params_dir
 
 PARAMS_DIR = default_params_dir()
 

@@ -1,4 +1,4 @@
-"""terrain_jump.simulator: simulated jumps checked against physics derived in the test.
+"""terrain_jump.simulation.simulator: simulated jumps checked against physics derived in the test.
 
 Expected values come from closed forms (ballistic CoM, the drive's ramp
 following error, the body-on-spring frequency), from a work-energy balance
@@ -18,7 +18,7 @@ import pytest
 from terrain_jump.commands import HermiteCommand
 from terrain_jump.errors import CommandError
 from terrain_jump.params import ModelParams, load_model_params
-from terrain_jump.simulator import SimulationResult, simulate
+from terrain_jump.simulation.simulator import SimulationResult, simulate
 
 M_M, M_R, M_F = 0.948, 0.165, 0.044
 M = M_M + M_R + M_F

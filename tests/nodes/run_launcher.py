@@ -1,4 +1,4 @@
-"""Run terrain_jump.launcher.Launcher on test nodes (tests/test_launcher.py).
+"""Run terrain_jump.suite.launcher.Launcher on test nodes (tests/test_launcher.py).
 
 usage: run_launcher.py RUN_DIR SIGINT_TIMEOUT_S NAME:PARAMS_FILE[:ros-arg...] ...
 Each node is tests/nodes/idle_node.py run by this Python; extra ROS arguments
@@ -11,8 +11,8 @@ import os
 import sys
 from pathlib import Path
 
-from terrain_jump.launch_profiles import NodeSpec
-from terrain_jump.launcher import Launcher, ResolvedNode, node_command, node_environment
+from terrain_jump.suite.launcher import Launcher, ResolvedNode, node_command, node_environment
+from terrain_jump.suite.profiles import NodeSpec
 
 HERE = Path(__file__).resolve().parent
 

@@ -14,7 +14,7 @@ workspace is found relative to this file (``<repo>/ros2_ws/install``), or at
   loader reads ``LD_LIBRARY_PATH`` only at start-up. The CLI's ROS subcommands
   call it first, so ``.venv/bin/terrain-jump <ros subcommand>`` works with
   nothing sourced.
-- ``python -m terrain_jump.workspace [CMD ...]`` runs CMD in that environment
+- ``python -m terrain_jump.suite.workspace [CMD ...]`` runs CMD in that environment
   (or prints it as ``export`` lines).
 
 A workspace that is not built raises :class:`WorkspaceNotBuiltError`, whose
@@ -30,6 +30,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from terrain_jump.errors import TerrainJumpError
+from terrain_jump.resources import repo_root
+
 ENV_WS = "TERRAIN_JUMP_WS"
 """Environment variable overriding where the workspace is (workspace or install dir)."""
 _ENV_MARK = "TERRAIN_JUMP_WS_ACTIVE"  # set in the environment we build (loop guard)
@@ -40,7 +43,7 @@ _PY_SITE = f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-pa
 _REQUIRED_VARS = ("AMENT_PREFIX_PATH", "PYTHONPATH", "LD_LIBRARY_PATH")
 
 
-class WorkspaceNotBuiltError(RuntimeError):
+class WorkspaceNotBuiltError(TerrainJumpError, RuntimeError):
     """The colcon workspace (or the venv's ROS 2 installation) is missing."""
 
 
@@ -66,11 +69,6 @@ class Workspace:
         if self.merged:
             return [self.install]
         return [self.install / p for p in self.packages]
-
-
-def repo_root() -> Path:
-    """The repository holding this (editable-installed) source file."""
-    return Path(__file__).resolve().parents[2]
 
 
 def _make_hint() -> str:
@@ -280,7 +278,7 @@ def ensure_ros_environment(reexec: bool = True) -> Workspace:
     if not reexec:
         raise WorkspaceNotBuiltError(
             f"this process was started without the ROS workspace {ws.install} in its "
-            "environment: use terrain_jump.workspace.ros_environment() for child "
+            "environment: use terrain_jump.suite.workspace.ros_environment() for child "
             "processes, or `source tools/ws_env.sh`"
         )
     env = ros_environment(ws=ws)
@@ -292,18 +290,18 @@ def ensure_ros_environment(reexec: bool = True) -> Workspace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m terrain_jump.workspace [--print | [--] CMD ...]``."""
+    """``python -m terrain_jump.suite.workspace [--print | [--] CMD ...]``."""
     args = list(sys.argv[1:] if argv is None else argv)
     if args[:1] in (["-h"], ["--help"]):
         print(
-            "usage: python -m terrain_jump.workspace [--print | [--] CMD [ARG ...]]\n"
+            "usage: python -m terrain_jump.suite.workspace [--print | [--] CMD [ARG ...]]\n"
             "Run CMD with the ROS workspace's environment, or print it as sh export lines."
         )
         return 0
     try:
         env = ros_environment()
     except WorkspaceNotBuiltError as exc:
-        print(f"terrain_jump.workspace: error: {exc}", file=sys.stderr)
+        print(f"terrain_jump.suite.workspace: error: {exc}", file=sys.stderr)
         return 1
     if not args or args == ["--print"]:
         for name in sorted(set(_wanted(find_workspace())) | {"ROS_AUTOMATIC_DISCOVERY_RANGE"}):

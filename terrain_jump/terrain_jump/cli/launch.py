@@ -2,7 +2,7 @@
 suite's nodes as separate processes and supervise them (see launcher.py).
 
 Needs no ROS environment in the calling shell: it finds the colcon-built
-workspace itself (terrain_jump.workspace) and gives the nodes its environment.
+workspace itself (terrain_jump.suite.workspace) and gives the nodes its environment.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from terrain_jump.launch_profiles import (
+from terrain_jump.suite.profiles import (
     DEFAULT_PROFILE,
     ProfileError,
     describe_profiles,
@@ -100,8 +100,8 @@ def _error(text: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``terrain-jump launch``; returns the exit code."""
-    from terrain_jump import launcher, workspace
-    from terrain_jump.params import default_params_dir
+    from terrain_jump.resources import default_params_dir
+    from terrain_jump.suite import launcher, workspace
 
     try:
         profile = get_profile(args.profile)

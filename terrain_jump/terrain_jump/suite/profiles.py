@@ -13,8 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from terrain_jump.errors import TerrainJumpError
 
-class ProfileError(ValueError):
+
+class ProfileError(TerrainJumpError, ValueError):
     """Unknown or unavailable profile; the message says which and why."""
 
 

@@ -1,6 +1,6 @@
 """``terrain-jump demo`` (``make demo``): the main job end to end, real results only.
 
-1. starts the sim suite with the launcher (``terrain_jump.launcher``, what
+1. starts the sim suite with the launcher (``terrain_jump.suite.launcher``, what
    ``terrain-jump launch`` runs) on a DDS domain of its own, logging to a
    temporary directory;
 2. asks the running planner node over DDS (``/plan_jump``) for the same apex
@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from terrain_jump.cli_args import positive_float
+from terrain_jump.cli.args import positive_float
+from terrain_jump.errors import TerrainJumpError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 PROG = "terrain-jump demo"
@@ -62,7 +63,7 @@ class _PrefixedOut:
         pass
 
 
-class SuiteError(RuntimeError):
+class SuiteError(TerrainJumpError, RuntimeError):
     """The suite could not be started (the message says why)."""
 
 
@@ -95,7 +96,7 @@ def service_already_there(domain: int, wait_s: float = 2.0) -> bool:
     so this can miss one: :func:`check_single_server` checks again once the
     own suite is up.
     """
-    from terrain_jump.cli_client import NoServiceError, PlanJumpClient
+    from terrain_jump.cli.call import NoServiceError, PlanJumpClient
 
     with PlanJumpClient(node_name="terrain_jump_probe", domain=domain) as probe:
         try:
@@ -125,7 +126,7 @@ def free_domain_id(requested: int | None, tries: int = 5) -> tuple[int | None, s
     return None, f"no free ROS_DOMAIN_ID found near {first}: give one with --domain-id"
 
 
-class DuplicateServerError(RuntimeError):
+class DuplicateServerError(TerrainJumpError, RuntimeError):
     """Another suite serves /plan_jump on the same domain."""
 
 
@@ -159,9 +160,9 @@ def run_with_suite(
     Must be called from the main thread. Raises SuiteError before anything
     starts if the suite cannot be started.
     """
-    from terrain_jump import launcher, workspace
-    from terrain_jump.launch_profiles import get_profile
-    from terrain_jump.params import default_params_dir
+    from terrain_jump.resources import default_params_dir
+    from terrain_jump.suite import launcher, workspace
+    from terrain_jump.suite.profiles import get_profile
 
     try:
         env = workspace.ros_environment()
@@ -270,7 +271,7 @@ def _domain(text: str) -> int:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``demo`` subcommand."""
-    from terrain_jump.workspace import repo_root
+    from terrain_jump.resources import repo_root
 
     parser = subparsers.add_parser(
         "demo",
@@ -313,7 +314,7 @@ def _error(text: str) -> int:
 
 def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Event], list[Asked]]:
     def job(suite_down: threading.Event) -> list[Asked]:
-        from terrain_jump.cli_client import PlanJumpClient, answer_timeout_s
+        from terrain_jump.cli.call import PlanJumpClient, answer_timeout_s
 
         asked: list[Asked] = []
         with PlanJumpClient(node_name="terrain_jump_demo", domain=domain) as client:
@@ -341,8 +342,8 @@ def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Even
 def _simulate_all(asked: list[Asked]) -> list[tuple[Row, Any, Any]]:
     """(row, plan, simulation) for each plan on its terrain, and rigid on poppy seeds."""
     from terrain_jump.params import load_model_params
-    from terrain_jump.planner import command_of_plan
-    from terrain_jump.simulator import simulate
+    from terrain_jump.planning.planner import command_of_plan
+    from terrain_jump.simulation.simulator import simulate
 
     by_terrain = {a.terrain: a for a in asked if a.success}
     runs = [(t, t) for t in TERRAINS if t in by_terrain]
@@ -388,8 +389,8 @@ def format_table(rows: list[Row]) -> str:
 
 def _write_outputs(out_dir: Path, results: list[tuple[Row, Any, Any]]) -> list[Path]:
     from terrain_jump.plan import save_plan
-    from terrain_jump.plan_plots import plot_plan
-    from terrain_jump.plots import plot_comparison
+    from terrain_jump.plots.plan import plot_plan
+    from terrain_jump.plots.simulation import plot_comparison
 
     written: list[Path] = []
     saved: set[str] = set()
@@ -415,7 +416,7 @@ def _write_outputs(out_dir: Path, results: list[tuple[Row, Any, Any]]) -> list[P
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``terrain-jump demo``."""
-    from terrain_jump import workspace
+    from terrain_jump.suite import workspace
 
     out_dir = args.out_dir.expanduser().resolve()
     try:

@@ -14,7 +14,7 @@ import sys
 import time
 from typing import Any
 
-from terrain_jump.cli_plan import (
+from terrain_jump.cli.plan import (
     EXIT_FAILED,
     EXIT_OK,
     add_cache_argument,
@@ -23,8 +23,8 @@ from terrain_jump.cli_plan import (
     error,
 )
 from terrain_jump.errors import TerrainJumpError
-from terrain_jump.params import default_params_dir
-from terrain_jump.planning_service import PlanningService
+from terrain_jump.planning.service import PlanningService
+from terrain_jump.resources import default_params_dir
 
 
 def add_parser(subparsers: Any) -> None:

@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from terrain_jump import nlp
-from terrain_jump.cli_args import int_in_range
+from terrain_jump.cli.args import int_in_range
+from terrain_jump.planning import nlp
 
 
 def add_parser(subparsers: Any) -> None:
@@ -43,8 +43,9 @@ def add_parser(subparsers: Any) -> None:
 
 def run_bench_plan(args: argparse.Namespace) -> int:
     """Run the planner benchmark."""
-    from terrain_jump import bench_plan
-    from terrain_jump.params import default_params_dir, terrain_names
+    from terrain_jump.params import terrain_names
+    from terrain_jump.planning import bench as plan_bench
+    from terrain_jump.resources import default_params_dir
 
     known = terrain_names(args.params_dir or default_params_dir())
     terrains = args.terrains or ["rigid", "poppy_seeds"]
@@ -57,10 +58,10 @@ def run_bench_plan(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    result = bench_plan.run(terrains=terrains, repeats=args.repeats, params_dir=args.params_dir,
+    result = plan_bench.run(terrains=terrains, repeats=args.repeats, params_dir=args.params_dir,
                             nodes=args.nodes, with_plan=not args.no_plan, progress=progress)
     if args.json:
         print(json.dumps(result, indent=1))
     else:
-        print(bench_plan.format_table(result))
+        print(plan_bench.format_table(result))
     return 0

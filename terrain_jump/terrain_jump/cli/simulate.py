@@ -36,7 +36,7 @@ _LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 
 
-class UsageError(Exception):
+class UsageError(TerrainJumpError, ValueError):
     """A command-line input that cannot be used (reported, exit code 2)."""
 
 
@@ -204,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
 
-    from terrain_jump.simulator import simulate
+    from terrain_jump.simulation.simulator import simulate
 
     try:
         result = simulate(params, command, rtol=args.rtol,
@@ -214,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
 
     if plot_path is not None:
-        from terrain_jump.plots import plot_simulation
+        from terrain_jump.plots.simulation import plot_simulation
 
         title = f"{params.terrain.name}: {result.message}"
         limit = None if args.no_current_limit else params.drive.peak_force_n

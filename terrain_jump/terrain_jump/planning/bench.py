@@ -24,10 +24,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from terrain_jump import nlp
 from terrain_jump.params import load_model_params
-from terrain_jump.planner import plan_jump
-from terrain_jump.planning_service import PlanningService, PlanRequest
+from terrain_jump.planning import nlp
+from terrain_jump.planning.planner import plan_jump
+from terrain_jump.planning.service import PlanningService, PlanRequest
 
 DEFAULT_TARGETS = {
     "rigid": [round(0.03 + 0.005 * k, 3) for k in range(15)],  # 30..100 mm
@@ -124,7 +124,7 @@ def run(
 
 
 def _params_dir(params_dir: Path | None) -> Path:
-    from terrain_jump.params import default_params_dir
+    from terrain_jump.resources import default_params_dir
 
     return params_dir or default_params_dir()
 

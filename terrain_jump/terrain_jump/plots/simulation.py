@@ -28,7 +28,7 @@ from matplotlib.patches import Patch
 from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:  # pragma: no cover
-    from terrain_jump.simulator import SimulationResult
+    from terrain_jump.simulation.simulator import SimulationResult
 
 # One colour per phase of terrain_jump.model.PHASES (light, so lines stay readable).
 PHASE_COLOURS: dict[str, str] = {

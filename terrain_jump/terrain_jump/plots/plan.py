@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from terrain_jump.plan import Plan  # noqa: E402
-from terrain_jump.simulator import SimulationResult  # noqa: E402
+from terrain_jump.simulation.simulator import SimulationResult  # noqa: E402
 
 _PHASE_COLOURS = {
     "stance": "#dddddd",

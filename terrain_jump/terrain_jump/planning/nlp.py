@@ -56,10 +56,10 @@ from numpy.typing import NDArray
 
 from terrain_jump import model
 from terrain_jump.params import ModelParams
+from terrain_jump.planning.request import DEFAULT_NODES_PER_PHASE
 
 FloatArray = NDArray[np.float64]
 
-DEFAULT_NODES_PER_PHASE = 31
 # Bumped whenever the NLP's variables or constraints change meaning, so stored
 # solutions of an older formulation are never used as warm starts.
 FORMULATION_VERSION = "f5"

@@ -4,7 +4,7 @@
 
 1. refuses at once a target outside the terrain's reachable range (no
    long failing solve);
-2. solves the NLP of :mod:`terrain_jump.nlp` from zeros (as the paper did) or
+2. solves the NLP of :mod:`terrain_jump.planning.nlp` from zeros (as the paper did) or
    warm-started from a cached neighbouring solution;
 3. executes the plan's command in the forward simulator (the same model,
    integrated adaptively to 1e-6 instead of by the trapezoidal rule) and, if the hop
@@ -26,12 +26,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from terrain_jump import model, nlp
+from terrain_jump import model
 from terrain_jump.commands import HermiteCommand
 from terrain_jump.errors import PlanningError
 from terrain_jump.params import ModelParams
 from terrain_jump.plan import Plan
-from terrain_jump.simulator import SimulationResult, simulate
+from terrain_jump.planning import nlp
+from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S, NODES_PER_PHASE_RANGE
+from terrain_jump.simulation.simulator import SimulationResult, simulate
 
 VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcting re-solve
 MAX_CORRECTIONS = 3
@@ -39,7 +41,7 @@ MAX_CORRECTIONS = 3
 # within 1e-7 m of an rtol 1e-10 run and the simulation 30-40 % faster than at 1e-8.
 VERIFY_RTOL = 1e-6
 VERIFY_ATOL = 1e-10
-MIN_NODES, MAX_NODES = 5, 201
+MIN_NODES, MAX_NODES = NODES_PER_PHASE_RANGE
 MAX_TARGET_M = 10.0  # sanity bound, checked before any solve
 LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
 
@@ -115,7 +117,7 @@ def plan_jump(
     nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
     guess: Guess | None = None,
     guess_id: str = "",
-    time_limit_s: float = 2.0,
+    time_limit_s: float = DEFAULT_TIME_LIMIT_S,
     max_iter: int = 1000,
     verify: bool = True,
     reachable: tuple[float, float] | None = None,

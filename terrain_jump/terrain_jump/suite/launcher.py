@@ -34,7 +34,8 @@ from typing import IO, Any
 
 import yaml
 
-from terrain_jump.launch_profiles import NodeSpec, Profile
+from terrain_jump.errors import TerrainJumpError
+from terrain_jump.suite.profiles import NodeSpec, Profile
 
 #: How long nodes get to exit after SIGINT, then after SIGTERM [s].
 SIGINT_TIMEOUT_S = 10.0
@@ -46,7 +47,7 @@ LOG_TAIL_LINES = 20
 _PR_SET_PDEATHSIG = 1
 
 
-class LaunchError(RuntimeError):
+class LaunchError(TerrainJumpError, RuntimeError):
     """Launch refused before anything started; the message says why."""
 
 

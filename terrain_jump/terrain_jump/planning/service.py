@@ -16,12 +16,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from terrain_jump import continuation, nlp
 from terrain_jump.errors import ParameterError, PlanningError, TerrainJumpError
 from terrain_jump.params import ModelParams, load_model_params, terrain_names
 from terrain_jump.plan import Plan
-from terrain_jump.planner import MAX_NODES, MIN_NODES, check_nodes, check_target, plan_jump
-from terrain_jump.solution_cache import SolutionCache, default_cache_dir
+from terrain_jump.planning import continuation, nlp
+from terrain_jump.planning.planner import (
+    MAX_NODES,
+    MIN_NODES,
+    check_nodes,
+    check_target,
+    plan_jump,
+)
+from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S
+from terrain_jump.planning.solution_cache import SolutionCache, default_cache_dir
 
 PREFILL_STEP_M = 0.005
 
@@ -56,7 +63,7 @@ class PlanningService:
         params_dir: Path,
         default_terrain: str = "poppy_seeds",
         default_nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
-        default_time_limit_s: float = 2.0,
+        default_time_limit_s: float = DEFAULT_TIME_LIMIT_S,
         cache_dir: Path | None = None,
     ):
         self.params_dir = Path(params_dir)

@@ -73,7 +73,7 @@ class SolutionCache:
         *,
         structure: str = "",
     ):
-        """``structure``: the NLP's :attr:`~terrain_jump.nlp.JumpNLP.structure` (solutions
+        """``structure``: the NLP's :attr:`~terrain_jump.planning.nlp.JumpNLP.structure` (solutions
         of another formulation live elsewhere and are never offered)."""
         suffix = f"-{hashlib.sha256(structure.encode()).hexdigest()[:8]}" if structure else ""
         self.directory = (

@@ -15,7 +15,7 @@ input, or no ``/plan_jump`` service answered within ``--timeout``.
 The module is also the suite's small client library (:class:`PlanJumpClient`),
 used by ``terrain-jump demo`` and ``bench/bench_service.py``. rclpy is
 imported only inside functions, after
-:func:`terrain_jump.workspace.ensure_ros_environment`.
+:func:`terrain_jump.suite.workspace.ensure_ros_environment`.
 """
 
 from __future__ import annotations
@@ -32,9 +32,11 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump import topics
-from terrain_jump.cli_args import int_in_range, positive_float
+from terrain_jump.cli.args import int_in_range, positive_float
+from terrain_jump.errors import TerrainJumpError
 from terrain_jump.plan import plan_summary
-from terrain_jump.planner import MAX_NODES, MIN_NODES
+from terrain_jump.planning.planner import MAX_NODES, MIN_NODES
+from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 PROG = "terrain-jump call plan"
@@ -43,12 +45,9 @@ DEFAULT_TIMEOUT_S = 10.0
 #: limit: a plan can need a few solves (corrections, a cold retry after a warm
 #: start that led nowhere) plus their verification.
 SOLVES_PER_REQUEST = 4
-#: The node's default time limit (params/planner_node.yaml), assumed when the
-#: request leaves time_limit 0.
-NODE_DEFAULT_TIME_LIMIT_S = 2.0
 
 
-class NoServiceError(RuntimeError):
+class NoServiceError(TerrainJumpError, RuntimeError):
     """No /plan_jump service appeared, or it did not answer in time."""
 
 
@@ -95,12 +94,12 @@ class CallResult:
 def jump_plan_to_plan(msg: Any, *, validate: bool = True) -> Any:
     """A ``terrain_msgs/msg/JumpPlan`` as a core Plan.
 
-    Uses the planner node's own conversion (``planner_node.conversions``, in
+    Uses the planner node's own conversion (``terrain_jump.ros.conversions``, in
     the workspace), so the client and the node cannot disagree; falls back to
     a field-by-field copy when that package is not importable.
     """
     try:  # (imported by name: the repo's planner_node/ dir would confuse mypy)
-        conversions = importlib.import_module("planner_node.conversions")
+        conversions = importlib.import_module("terrain_jump.ros.conversions")
     except ImportError:
         return _fallback_msg_to_plan(msg, validate=validate)
     return conversions.msg_to_plan(msg, validate=validate)
@@ -249,7 +248,7 @@ class PlanJumpClient:
 
 def answer_timeout_s(timeout_s: float, time_limit_s: float) -> float:
     """How long to wait for an answer once the service is there."""
-    limit = time_limit_s if time_limit_s > 0 else NODE_DEFAULT_TIME_LIMIT_S
+    limit = time_limit_s if time_limit_s > 0 else DEFAULT_TIME_LIMIT_S
     return timeout_s + SOLVES_PER_REQUEST * limit
 
 
@@ -367,7 +366,7 @@ def run_plan(args: argparse.Namespace) -> int:
         parent = args.out.expanduser().resolve().parent
         if not parent.is_dir():
             return _error(f"--out: directory {parent} does not exist")
-    from terrain_jump import workspace
+    from terrain_jump.suite import workspace
 
     try:
         workspace.ensure_ros_environment()  # re-executes this process when needed

@@ -9,13 +9,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from terrain_jump import continuation, nlp
-from terrain_jump.cli_args import int_in_range, positive_float
+from terrain_jump.cli.args import int_in_range, positive_float
 from terrain_jump.errors import TerrainJumpError
-from terrain_jump.params import default_params_dir, load_model_params, terrain_names
+from terrain_jump.params import load_model_params, terrain_names
 from terrain_jump.plan import Plan, plan_summary, save_plan
-from terrain_jump.planner import MAX_NODES, MIN_NODES
-from terrain_jump.planning_service import PlanningService, PlanRequest
+from terrain_jump.planning import continuation, nlp
+from terrain_jump.planning.planner import MAX_NODES, MIN_NODES
+from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.resources import default_params_dir
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -164,9 +165,9 @@ def run_plan(args: argparse.Namespace) -> int:
     if plan is not None and args.out:
         save_plan(plan, args.out)
     if plan is not None and args.plot:
-        from terrain_jump.plan_plots import plot_plan
-        from terrain_jump.planner import command_of_plan
-        from terrain_jump.simulator import simulate
+        from terrain_jump.planning.planner import command_of_plan
+        from terrain_jump.plots.plan import plot_plan
+        from terrain_jump.simulation.simulator import simulate
 
         sim = simulate(load_model_params(args.terrain, args.params_dir), command_of_plan(plan))
         plot_plan(plan, args.plot, simulation=sim)
@@ -234,7 +235,7 @@ def run_sweep(args: argparse.Namespace) -> int:
             if args.out_dir:
                 save_plan(plan, args.out_dir / f"{args.terrain}_{e.target_m * 1e3:.1f}mm.json")
     if args.plot and plans:
-        from terrain_jump.plan_plots import plot_sweep
+        from terrain_jump.plots.plan import plot_sweep
 
         plot_sweep({args.terrain: plans}, args.plot)
     failed = [r for r in rows if not r["success"]]

@@ -21,10 +21,10 @@ from collections.abc import Callable, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 
-from terrain_jump import nlp
 from terrain_jump.params import ModelParams
-from terrain_jump.planner import PlanOutcome, plan_jump
-from terrain_jump.solution_cache import SolutionCache
+from terrain_jump.planning import nlp
+from terrain_jump.planning.planner import PlanOutcome, plan_jump
+from terrain_jump.planning.solution_cache import SolutionCache
 
 MIN_HOP_HEIGHT_M = 0.005  # below this a "jump" is a grazing contact, not a plan
 REACH_START_M = 0.03

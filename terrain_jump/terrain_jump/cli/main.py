@@ -14,13 +14,13 @@ from collections.abc import Sequence
 
 # Modules providing subcommands, in the order `--help` lists them.
 SUBCOMMAND_MODULES: tuple[str, ...] = (
-    "terrain_jump.cli_simulate",
-    "terrain_jump.cli_plan",
-    "terrain_jump.cli_reach",
-    "terrain_jump.cli_bench",
-    "terrain_jump.cli_launch",
-    "terrain_jump.cli_client",
-    "terrain_jump.demo",
+    "terrain_jump.cli.simulate",
+    "terrain_jump.cli.plan",
+    "terrain_jump.cli.reach",
+    "terrain_jump.cli.bench",
+    "terrain_jump.cli.launch",
+    "terrain_jump.cli.call",
+    "terrain_jump.cli.demo",
 )
 
 
