@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from terrain_jump.errors import PlanFileError
+from terrain_jump.files import atomic_write_text
 
 PLAN_FILE_FORMAT = "terrain_jump.plan/1"
 
@@ -169,17 +169,7 @@ def plan_summary(plan: Plan | None) -> dict[str, Any]:
 def save_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     """Write a plan as JSON atomically (no half-written file on error)."""
     plan.validate()
-    target = Path(path)
-    text = json.dumps(plan.to_dict(), indent=1)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return atomic_write_text(path, json.dumps(plan.to_dict(), indent=1))
 
 
 def load_plan(path: str | os.PathLike[str]) -> Plan:

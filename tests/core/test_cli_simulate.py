@@ -302,7 +302,7 @@ def test_subprocess_exit_codes(tmp_path: Path) -> None:
 
 
 def test_phase_spans_tile_the_time_axis() -> None:
-    from terrain_jump.plots.simulation import phase_spans
+    from terrain_jump.plots.style import phase_spans
 
     t = [0.0, 0.1, 0.2, 0.2, 0.3, 0.4]
     phases = ["hold", "hold", "hold", "penetration", "penetration", "flight"]

@@ -19,12 +19,12 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 import threading
 from pathlib import Path
 
 import numpy as np
 
+from terrain_jump.files import atomic_write
 from terrain_jump.params import ModelParams
 
 _TARGET_FILE = re.compile(r"^target_(\d+\.\d{5})\.npz$")
@@ -48,18 +48,6 @@ def default_cache_dir() -> Path:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "terrain_jump"
-
-
-def _atomic_write(path: Path, write: object, *, suffix: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)  # type: ignore[operator]
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class SolutionCache:
@@ -122,7 +110,7 @@ class SolutionCache:
                          objective=np.array(objective),
                          target_offset=np.array(target_offset_m))
 
-            _atomic_write(existing, write, suffix=".npz")
+            atomic_write(existing, write, make_dirs=True)
             index = self._index()
             if key not in index:
                 index.append(key)
@@ -157,4 +145,4 @@ class SolutionCache:
     def store_reachable(self, low_m: float, high_m: float) -> None:
         """Cache the reachable range."""
         text = json.dumps({"low_m": low_m, "high_m": high_m}).encode()
-        _atomic_write(self.directory / "reachable.json", lambda fh: fh.write(text), suffix=".json")
+        atomic_write(self.directory / "reachable.json", lambda fh: fh.write(text), make_dirs=True)

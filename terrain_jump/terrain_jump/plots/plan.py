@@ -1,50 +1,34 @@
-"""Figures of plans and sweeps (matplotlib, Agg backend; files written atomically)."""
+"""Figures of plans and sweeps: :func:`plot_plan` (a plan's command, heights and
+forces) and :func:`plot_sweep` (strategies by height, the paper's Fig. 6). The
+style (phase bands, figures, saving) is :mod:`terrain_jump.plots.style`.
+"""
 
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from terrain_jump.plan import Plan  # noqa: E402
-from terrain_jump.simulation.simulator import SimulationResult  # noqa: E402
-
-_PHASE_COLOURS = {
-    "stance": "#dddddd",
-    "hold": "#e8dcc8",
-    "penetration": "#d9b38c",
-    "flight": "#cfe3f7",
-}
+from terrain_jump.plan import Plan
+from terrain_jump.plots.style import new_figure, save_figure, shade_phases
+from terrain_jump.simulation.simulator import SimulationResult
 
 
-def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix or ".png",
-                               dir=target.parent or ".")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        plt.close(fig)
-    return target
-
-
-def _shade_phases(ax: plt.Axes, plan: Plan) -> None:
-    starts = list(plan.phase_start_index) + [len(plan.time) - 1]
+def _node_phases(plan: Plan) -> list[str]:
+    """The phase of every node (a phase's first node belongs to it)."""
+    starts = list(plan.phase_start_index) + [len(plan.time)]
+    phases: list[str] = []
     for name, a, b in zip(plan.phase_names, starts, starts[1:]):
-        ax.axvspan(plan.time[a] * 1e3, plan.time[b] * 1e3,
-                   color=_PHASE_COLOURS.get(name, "#eeeeee"), alpha=0.6, lw=0)
+        phases.extend([name] * (b - a))
+    return phases
+
+
+def _shade_phases(ax: Axes, plan: Plan) -> None:
+    shade_phases(ax, plan.time, _node_phases(plan), scale=1e3)
 
 
 def plot_plan(
@@ -52,7 +36,8 @@ def plot_plan(
 ) -> Path:
     """Motor trajectory z_m - z_r with the command, and the predicted heights."""
     t = np.asarray(plan.time) * 1e3
-    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig = new_figure(8.0, 8.0)
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
     for ax in (ax1, ax2, ax3):
         _shade_phases(ax, plan)
     extension = (np.asarray(plan.z_m) - np.asarray(plan.z_r)) * 1e3
@@ -84,17 +69,17 @@ def plot_plan(
         f"{plan.predicted_apex_height_m * 1e3:.2f} mm  (phases: {', '.join(plan.phase_names)})",
         fontsize=10,
     )
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_sweep(plans_by_terrain: dict[str, Sequence[Plan]], path: str | os.PathLike[str]) -> Path:
     """The strategies side by side (paper Fig. 6): z_m - z_r over time, coloured by height."""
     terrains = list(plans_by_terrain)
-    fig, axes = plt.subplots(1, len(terrains), figsize=(6 * len(terrains), 4.5), squeeze=False,
-                             sharey=True)
+    fig = new_figure(6.0 * len(terrains), 4.5)
+    axes = fig.subplots(1, len(terrains), squeeze=False, sharey=True)
     all_heights = [p.target_apex_height_m for ps in plans_by_terrain.values() for p in ps]
     lo, hi = (min(all_heights), max(all_heights)) if all_heights else (0.0, 1.0)
-    cmap = plt.get_cmap("viridis")
+    cmap = matplotlib.colormaps["viridis"]
     for ax, terrain in zip(axes[0], terrains):
         for plan in plans_by_terrain[terrain]:
             frac = 0.0 if hi == lo else (plan.target_apex_height_m - lo) / (hi - lo)
@@ -112,4 +97,4 @@ def plot_sweep(plans_by_terrain: dict[str, Sequence[Plan]], path: str | os.PathL
         labels = [labels[i] for i in keep]
     axes[0][-1].legend(handles, labels, fontsize=7, loc="best", title="target")
     fig.suptitle("Planned strategies by target apex height", fontsize=11)
-    return _save(fig, path)
+    return save_figure(fig, path)
