@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump.cli.args import int_in_range
+from terrain_jump.cli.exits import report_error
 from terrain_jump.planning import nlp
 
 
@@ -51,9 +52,8 @@ def run_bench_plan(args: argparse.Namespace) -> int:
     terrains = args.terrains or ["rigid", "poppy_seeds"]
     unknown = [t for t in terrains if t not in known]
     if unknown:
-        print(f"terrain-jump: error: unknown terrain {unknown[0]!r}; known terrains: "
-              f"{', '.join(known)}", file=sys.stderr)
-        return 2
+        return report_error("terrain-jump bench plan", f"unknown terrain {unknown[0]!r}; "
+                            f"known terrains: {', '.join(known)}")
 
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 from typing import Any
 
+from terrain_jump.cli.exits import report_error
 from terrain_jump.suite.profiles import (
     DEFAULT_PROFILE,
     ProfileError,
@@ -94,8 +94,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _error(text: str) -> int:
-    print(f"terrain-jump launch: error: {text}", file=sys.stderr)
-    return 2
+    return report_error("terrain-jump launch", text)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 SUBCOMMAND_MODULES: tuple[str, ...] = (
     "terrain_jump.cli.simulate",
     "terrain_jump.cli.plan",
+    "terrain_jump.cli.sweep",
     "terrain_jump.cli.reach",
     "terrain_jump.cli.bench",
     "terrain_jump.cli.launch",

@@ -14,17 +14,17 @@ import sys
 import time
 from typing import Any
 
-from terrain_jump.cli.plan import (
-    EXIT_FAILED,
-    EXIT_OK,
+from terrain_jump.cli.args import (
     add_cache_argument,
     add_terrain_arguments,
     check_terrain_arguments,
-    error,
 )
+from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, report_error
 from terrain_jump.errors import TerrainJumpError
 from terrain_jump.planning.service import PlanningService
 from terrain_jump.resources import default_params_dir
+
+PROG = "terrain-jump reach"
 
 
 def add_parser(subparsers: Any) -> None:
@@ -49,7 +49,7 @@ def run_reach(args: argparse.Namespace) -> int:
     """Print (and if needed find) a terrain's reachable range."""
     problem = check_terrain_arguments(args)
     if problem:
-        return error(problem)
+        return report_error(PROG, problem)
     start = time.perf_counter()
     try:
         service = PlanningService(params_dir=args.params_dir or default_params_dir(),
@@ -66,7 +66,7 @@ def run_reach(args: argparse.Namespace) -> int:
                 progress=lambda line: print(f"  {line}", file=sys.stderr, flush=True))
         directory = service.cache_for(args.terrain, args.nodes).directory
     except TerrainJumpError as exc:
-        return error(str(exc))
+        return report_error(PROG, str(exc))
     elapsed = time.perf_counter() - start
     if args.json:
         print(json.dumps({

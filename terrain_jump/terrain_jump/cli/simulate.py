@@ -20,15 +20,13 @@ import argparse
 import json
 import math
 import re
-import sys
 from pathlib import Path
 from typing import Any
 
+from terrain_jump.cli.exits import EXIT_OK, report_error
 from terrain_jump.commands import HermiteCommand
 from terrain_jump.errors import TerrainJumpError
 
-EXIT_OK = 0
-EXIT_USAGE = 2
 PROG = "terrain-jump simulate"
 
 _SINE_KEYS = {"amplitude", "frequency", "cycles", "rate"}
@@ -201,8 +199,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         params, command, source, plot_path = _prepare(args)
     except (UsageError, TerrainJumpError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return report_error(PROG, str(exc))
 
     from terrain_jump.simulation.simulator import simulate
 
@@ -210,8 +207,7 @@ def run(args: argparse.Namespace) -> int:
         result = simulate(params, command, rtol=args.rtol,
                           saturate_current=not args.no_current_limit)
     except TerrainJumpError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return report_error(PROG, str(exc))
 
     if plot_path is not None:
         from terrain_jump.plots.simulation import plot_simulation

@@ -12,5 +12,7 @@ DEFAULT_NODES_PER_PHASE = 31
 NODES_PER_PHASE_RANGE = (5, 201)
 #: IPOPT wall-clock limit of a request [s] when it names none.
 DEFAULT_TIME_LIMIT_S = 2.0
+#: IPOPT wall-clock limit of ``terrain-jump plan`` [s]: offline, nobody else waits on it.
+OFFLINE_TIME_LIMIT_S = 5.0
 #: Accepted time limits [s]: one client must not hold the one-solve planner for long.
 TIME_LIMIT_RANGE_S = (0.01, 60.0)
