@@ -44,10 +44,10 @@ typecheck:
 	@echo "[test] mypy terrain_jump/terrain_jump"
 	@$(VENV)/bin/mypy
 
-# pytest exits 5 when it collects no test: make fails on it like on any failure.
+# Two runs (tools/run_pytest.sh): the ROS-free tests with ROS imports blocked, then
+# the ROS tests in the workspace's environment. No test collected at all fails.
 pytest:
-	@echo "[test] pytest tests/"
-	@$(WS_RUN) python -m pytest $(PYTEST_ARGS)
+	@bash tools/run_pytest.sh $(PYTEST_ARGS)
 
 demo: setup
 	@$(MAKE) --no-print-directory demo-run

@@ -7,6 +7,12 @@
 - Run without the ROS workspace's environment (``.venv/bin/pytest`` with
   nothing sourced), pytest re-executes itself once with it
   (terrain_jump.suite.workspace.ensure_ros_environment), when the workspace is built.
+- Every test outside ``tests/core/`` needs DDS or the built workspace and is marked
+  ``ros`` here; a core test that does is marked by hand. ``make test`` runs the
+  ``not ros`` selection with ``TERRAIN_JUMP_NO_ROS=1``: no re-execution, and any
+  import of rclpy or terrain_msgs fails, which proves the core runs without ROS.
+- Under ``CI=true`` a ROS test that cannot run (workspace not built) fails the run
+  instead of being skipped.
 - Fixtures: ``ros_domain_id``, ``ros_context`` (an isolated rclpy Context on
   that domain, shut down after the test) and ``spin_in_thread`` (spins an
   executor in a daemon thread until the test ends).
@@ -15,8 +21,10 @@
 from __future__ import annotations
 
 import os
+import sys
 import threading
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -26,11 +34,20 @@ os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 _WORKSPACE_PROBLEM: str | None = None
+CORE_TESTS = Path(__file__).resolve().parent / "core"
+NO_ROS = os.environ.get("TERRAIN_JUMP_NO_ROS") == "1"
+#: What the ROS-free run must never import.
+ROS_MODULES = ("rclpy", "terrain_msgs", "rcl_interfaces", "builtin_interfaces", "action_msgs")
 
 
 def pytest_configure(config: pytest.Config) -> None:
     """Re-execute pytest with the workspace's environment when it lacks it."""
     global _WORKSPACE_PROBLEM
+    if NO_ROS:
+        for name in ROS_MODULES:
+            sys.modules[name] = None  # type: ignore[assignment]  # import now raises
+        _WORKSPACE_PROBLEM = "TERRAIN_JUMP_NO_ROS=1: ROS imports are blocked"
+        return
     from terrain_jump.suite import workspace
 
     try:
@@ -47,6 +64,42 @@ def pytest_configure(config: pytest.Config) -> None:
         workspace.ensure_ros_environment()  # re-executes; returns only if ready
     except workspace.WorkspaceNotBuiltError as exc:
         _WORKSPACE_PROBLEM = str(exc)
+
+
+def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
+    """The ROS-free run collects tests/core only (the rest imports rclpy at the top)."""
+    if NO_ROS and collection_path.suffix == ".py" and CORE_TESTS not in collection_path.parents:
+        return collection_path.name.startswith("test_") or None
+    return None
+
+
+def pytest_collectreport(report: pytest.CollectReport) -> None:
+    """Under CI=true a test module skipped at import (pytest.importorskip of rclpy, say)
+    fails the run: a broken workspace must not pass as "everything skipped"."""
+    if report.skipped and os.environ.get("CI") == "true" and not NO_ROS:
+        report.outcome = "failed"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark every test outside tests/core ``ros``; without the workspace they skip
+    (fail under CI=true, where a silently skipped ROS test would hide a broken build)."""
+    for item in items:
+        if CORE_TESTS not in Path(str(item.path)).parents:
+            item.add_marker(pytest.mark.ros)
+    if _WORKSPACE_PROBLEM is None or NO_ROS:
+        return
+    for item in items:
+        if item.get_closest_marker("ros") is None:
+            continue
+        if os.environ.get("CI") == "true":
+            item.add_marker(pytest.mark.usefixtures("_ros_workspace_required"))
+        else:
+            item.add_marker(pytest.mark.skip(reason=f"ROS workspace: {_WORKSPACE_PROBLEM}"))
+
+
+@pytest.fixture
+def _ros_workspace_required() -> None:
+    pytest.fail(f"CI=true and the ROS workspace is not usable: {_WORKSPACE_PROBLEM}")
 
 
 def pytest_report_header(config: pytest.Config) -> list[str]:

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# pytest as `make test` runs it, in two runs that together run every test once:
+#   1. the ROS-free selection (-m "not ros") with nothing of ROS in the environment
+#      and ROS imports blocked (TERRAIN_JUMP_NO_ROS=1): the core runs without ROS;
+#   2. the ROS selection (-m ros) in the workspace's environment (tools/ws_env.sh).
+# Extra arguments go to both runs (e.g. -k comms; a -m EXPR is and-ed with each). A run that selects nothing is
+# fine as long as the other ran something; pytest collecting nothing in both fails.
+set -uo pipefail
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$ROOT"
+PY="$ROOT/.venv/bin/python"
+# A -m EXPR of the caller is combined with each run's own selection.
+user_mark="" args=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    -m) user_mark="$2"; shift 2 ;;
+    -m*) user_mark="${1#-m}"; shift ;;
+    *) args+=("$1"); shift ;;
+  esac
+done
+mark() { if [ -n "$user_mark" ]; then echo "($1) and ($user_mark)"; else echo "$1"; fi; }
+
+echo "[test] pytest, ROS-free selection (-m 'not ros', ROS imports blocked)"
+env -u AMENT_PREFIX_PATH -u CMAKE_PREFIX_PATH -u LD_LIBRARY_PATH -u PYTHONPATH \
+  -u COLCON_PREFIX_PATH -u TERRAIN_JUMP_WS_ACTIVE TERRAIN_JUMP_NO_ROS=1 \
+  "$PY" -m pytest -m "$(mark 'not ros')" "${args[@]}"
+core=$?
+
+echo "[test] pytest, ROS selection (-m ros, workspace environment)"
+# shellcheck disable=SC1091
+source tools/ws_env.sh && python -m pytest -m "$(mark ros)" "${args[@]}"
+ros=$?
+
+# 5 = no test collected: acceptable for one run of a selection, not for both.
+if [ "$core" -eq 5 ] && [ "$ros" -eq 5 ]; then echo "[test] no test selected" >&2; exit 5; fi
+for code in "$core" "$ros"; do
+  if [ "$code" -ne 0 ] && [ "$code" -ne 5 ]; then exit "$code"; fi
+done
+exit 0
