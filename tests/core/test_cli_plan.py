@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from terrain_jump.cli.main import main
 from terrain_jump.cli.args import parse_heights
+from terrain_jump.cli.main import main
 from terrain_jump.params import load_model_params
 from terrain_jump.plan import load_plan
 from terrain_jump.planning.planner import command_of_plan
