@@ -64,42 +64,27 @@ FloatArray = NDArray[np.float64]
 # solutions of an older formulation are never used as warm starts.
 FORMULATION_VERSION = "f5"
 LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
-# Keeps a held foot's load below the grains' yield force at interior hold nodes.
-# Measured over the 13 poppy-seed targets from zeros: 0.5 N took a median of 73
-# iterations, 0.2 N 50 with the same objectives on average (within 0.9 % of the
-# best found; worst 1.7 % vs 3.7 %); 0-0.05 N found the best optima (within
-# 0.2 %) but took 83 and made some warm starts slow (30-50 iterations).
+# Keeps a held foot's load below the grains' yield force at interior hold nodes (the
+# values of these margins were chosen by measurement: bench/README.md, "NLP constants").
 YIELD_MARGIN_N = 0.2
-# The same margin in a hold after the thrust (the foot has stopped in the grains). With
-# 0.2 N there, the optimiser kept pushing at exactly the yield force by stopping the foot
-# *inside* the penetration phase (ddot = 0 at ~10 nodes against ddot >= 0, a degenerate
-# corner that took IPOPT 90-112 iterations). See PENETRATION_MIN_SPEED_M_PER_S.
+# The same margin in a hold after the thrust, smaller: with a larger one the optimiser
+# stops the foot inside the penetration to push at the yield force (a degenerate corner).
 YIELD_MARGIN_AFTER_THRUST_N = 0.05
 # A penetrating foot moves down at least this fast at interior nodes [m/s]: a foot that
-# stops is in the following hold, not in a penetration at rest. Measured over the 13
-# poppy-seed targets from zeros, with the margin above: median 39 iterations (was 50),
-# worst 46 (was 112), objectives within 0.7 % of the best found for every target (was
-# 1.7 %); several targets found lower-effort plans than before.
+# stops is in the following hold, not in a penetration at rest.
 PENETRATION_MIN_SPEED_M_PER_S = 0.01
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
-# [s^4] weight of the integral of zddot_d^2 (fixes the trapezoid's free mode of zdot_d).
-# 1e-7 made one cold rigid start (95 mm) land in a plan of twice the effort.
+# [s^4] weight of the integral of zddot_d^2: fixes the trapezoid's free mode of zdot_d,
+# small enough not to change which optimum a cold start finds.
 COMMAND_ACCEL_WEIGHT = 3e-8
 # IPOPT's tolerance on the constraint violation, in each row's scale (see solver()).
 CONSTRAINT_VIOLATION_TOL = 1e-4
 
-# IPOPT's problem scaling (gradient-based, computed at the starting point), by name.
-# "uniform": one factor for all equality rows and one for all inequality rows, each
-# bringing the largest gradient entry of its set to 5 (nlp_scaling_constr_target_gradient).
-# For our rows (per-row scales of add() in _build, largest entries 29 and 91 at rest) it
-# weighs the objective 6x and 18x more against them. Measured over the paper's sweeps
-# from zeros (bench/README.md): median 19 iterations on poppy seeds (was 43 without it),
-# worst 24 (was 54); rigid 18 (was 27), worst 40 (was 53); objectives as low or lower for
-# every target. But it reports poppy-seed targets above 100 mm infeasible (cold and warm),
-# which the default scaling reaches. "capped": only functions with gradients above 5 are
-# scaled down to 5 (default 100): robust up to the reach (166 mm), median 34 iterations
-# from zeros on poppy seeds and 21 on rigid ground, 3-5 from a warm start.
-# Cold starts use "uniform" and fall back to "capped" when it fails; warm starts "capped".
+# IPOPT's problem scaling (gradient-based, at the starting point), by name. "uniform":
+# one factor for all equality rows and one for all inequality rows (fewest iterations
+# from zeros, but it calls some reachable high targets infeasible); "capped": gradients
+# only capped at 5 (robust). Cold starts use "uniform" and fall back to "capped" when it
+# fails; warm starts use "capped". Measurements: bench/README.md, "NLP constants".
 SCALINGS: dict[str, dict[str, Any]] = {
     "uniform": {"ipopt.nlp_scaling_constr_target_gradient": 5.0},
     "capped": {"ipopt.nlp_scaling_max_gradient": 5.0},
@@ -426,28 +411,19 @@ class JumpNLP:
                 "print_time": False,
                 "ipopt.max_iter": max_iter,
                 "ipopt.max_wall_time": time_limit_s,
-                # Both in the rows' own scales (see add() in _build): a violation of
-                # 1e-4 is 1 um on positions and the hop height, 30 um/s on velocities,
-                # 1 mN on forces, far below the trapezoid's 1-3 % error on the hop that
-                # the planner's verification corrects. (1e-5 cost warm starts two more
-                # iterations, 5 instead of 3, for objectives equal to 1e-4.)
+                # In the rows' own scales (add() in _build): 1e-4 is 1 um on positions,
+                # 1 mN on forces, far below the trapezoid's error that verification fixes.
                 "ipopt.tol": 1e-5,
                 "ipopt.acceptable_tol": 1e-4,
                 "ipopt.constr_viol_tol": CONSTRAINT_VIOLATION_TOL,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.linear_solver": "mumps",
-                # No MUMPS row/column permutation and scaling of the KKT matrix (on by
-                # default, ICNTL(6) = 7 and ICNTL(8) = 77): IPOPT's scaling already
-                # balances it, and the maximum-transversal search was ~7 % of a warm
-                # start. Same iterates on both sweeps (cold and warm), 10 % less time
-                # per cold iteration, warm starts 22.5 -> 17.2 ms (poppy seeds).
+                # No MUMPS permutation and scaling of the KKT matrix: IPOPT's scaling
+                # already balances it, and MUMPS's search cost time on every call.
                 "ipopt.mumps_permuting_scaling": 0,
                 "ipopt.mumps_scaling": 0,
-                # Measured over the paper's sweeps (bench/README.md): the affine
-                # corrector without second-order corrections cuts rigid cold starts
-                # from a median of 40 to 27 iterations and lands in lower-effort optima
-                # on both terrains (objectives within 0.5 % of the best found on
-                # average, was 11 % on rigid ground).
+                # The affine corrector without second-order corrections: fewer
+                # iterations from zeros and lower-effort optima (bench/README.md).
                 "ipopt.corrector_type": "affine",
                 "ipopt.max_soc": 0,
             }
@@ -455,8 +431,8 @@ class JumpNLP:
             if warm:
                 opts.update(
                     {
-                        # Start at the neighbour's solution almost exactly (its
-                        # multipliers are good): 4-6 iterations instead of 6-10.
+                        # Start at the neighbour's solution almost exactly: its
+                        # multipliers are good.
                         "ipopt.warm_start_init_point": "yes",
                         "ipopt.warm_start_bound_push": 1e-9,
                         "ipopt.warm_start_mult_bound_push": 1e-9,
