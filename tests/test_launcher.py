@@ -10,9 +10,7 @@ that no node outlives a killed launcher. The CLI tests call the installed
 
 from __future__ import annotations
 
-import ast
 import os
-import py_compile
 import re
 import signal
 import subprocess
@@ -73,24 +71,8 @@ def test_unknown_profile_names_the_known_ones() -> None:
         get_profile("nosuch")
 
 
-def _suite_nodes_of_launch_file() -> list[tuple[str, str, str, str]]:
-    tree = ast.parse((REPO / "planner_node/launch/suite.launch.py").read_text())
-    for stmt in tree.body:
-        if isinstance(stmt, ast.Assign) and any(
-            isinstance(t, ast.Name) and t.id == "SUITE_NODES" for t in stmt.targets
-        ):
-            return [tuple(t) for t in ast.literal_eval(stmt.value)]
-    raise AssertionError("suite.launch.py defines no SUITE_NODES")
-
-
-def test_ros2_launch_file_compiles_and_matches_the_sim_profile(tmp_path: Path) -> None:
-    py_compile.compile(
-        str(REPO / "planner_node/launch/suite.launch.py"),
-        cfile=str(tmp_path / "suite.pyc"),
-        doraise=True,
-    )
-    sim = [(n.package, n.executable, n.name, n.params_file) for n in get_profile("sim").nodes]
-    assert _suite_nodes_of_launch_file() == sim
+# The ros2 launch file (terrain_bringup/launch/suite.launch.py) reads these
+# profiles itself: tests/test_bringup.py checks that it does and lists no node.
 
 
 def test_every_node_params_file_is_installed_by_its_package() -> None:

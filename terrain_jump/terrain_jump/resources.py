@@ -52,20 +52,32 @@ def _installed_share(package: str) -> Path | None:
 
 
 def default_params_dir() -> Path:
-    """The parameter directory (robot.yaml, terrains/, node files); see the module doc."""
+    """The parameter directory (robot.yaml, terrains/, node files); see the module doc.
+
+    Raises ResourceError, saying where it looked, when none of the three is there.
+    """
     env = os.environ.get("TERRAIN_JUMP_PARAMS", "").strip()
     if env:
-        return Path(env).expanduser()
+        path = Path(env).expanduser()
+        if not path.is_dir():
+            raise ResourceError(f"TERRAIN_JUMP_PARAMS={env} is not a directory")
+        return path
     root = source_checkout()
     if root is not None:
         return root / "params"
     share = _installed_share(BRINGUP_PACKAGE)
     if share is not None and (share / "params" / "robot.yaml").is_file():
         return share / "params"
+    if share is not None:
+        installed = f"the installed {BRINGUP_PACKAGE} ({share}) has no params/robot.yaml"
+    else:
+        prefixes = os.environ.get("AMENT_PREFIX_PATH", "").strip() or "empty"
+        installed = f"no {BRINGUP_PACKAGE} on AMENT_PREFIX_PATH ({prefixes})"
     raise ResourceError(
-        "no parameter directory: set TERRAIN_JUMP_PARAMS, run from the source checkout, "
-        f"or source a workspace that installs {BRINGUP_PACKAGE} "
-        "(share/terrain_bringup/params on AMENT_PREFIX_PATH)"
+        "no parameter directory (robot.yaml, terrains/): TERRAIN_JUMP_PARAMS is not set, "
+        f"terrain_jump runs from {PACKAGE_DIR}, not from a source checkout, and {installed}. "
+        "Set TERRAIN_JUMP_PARAMS to a parameter directory, or build and source a workspace "
+        f"that installs {BRINGUP_PACKAGE} (colcon build; source install/setup.bash)"
     )
 
 

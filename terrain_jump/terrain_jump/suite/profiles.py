@@ -4,9 +4,10 @@ A profile is plain data (ROS-free). Each node runs as its own process,
 ``<workspace>/lib/<package>/<executable> --ros-args --params-file
 <params_dir>/<params_file> -r __node:=<name>``.
 
-Later issues add their nodes to ``SIM_NODES`` (and to
-planner_node/launch/suite.launch.py, which must list the same nodes; a test
-checks that they agree).
+Later issues add their nodes to ``SIM_NODES``; ``ros2 launch terrain_bringup
+suite.launch.py`` reads these profiles when it runs, so it starts the same
+nodes with no list of its own. A node's package must also be an
+``exec_depend`` of terrain_bringup/package.xml (tests/test_bringup.py checks).
 """
 
 from __future__ import annotations
