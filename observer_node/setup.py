@@ -26,8 +26,8 @@ setup(
     entry_points={
         # Add the node's executable here ("observer_node = observer_node.observer_node:main"), its
         # params file to params/ (+ a symlink in observer_node/params/), and its NodeSpec
-        # to terrain_jump/terrain_jump/launch_profiles.py and planner_node's
-        # launch/suite.launch.py.
+        # to terrain_jump/terrain_jump/suite/profiles.py (terrain_bringup's launch file
+        # follows the profiles).
         "console_scripts": [],
     },
 )

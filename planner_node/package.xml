@@ -6,7 +6,7 @@
   <description>
     ROS 2 node serving /plan_jump (terrain_msgs/srv/PlanJump) and latching the
     latest plan on /jump_plan: thin rclpy glue around the terrain_jump core
-    planner. Also installs the suite's launch file (launch/suite.launch.py).
+    planner. Its launch/suite.launch.py includes terrain_bringup's suite launch file.
   </description>
   <maintainer email="lab@example.org">terrain_jump maintainers</maintainer>
   <license>Apache-2.0</license>

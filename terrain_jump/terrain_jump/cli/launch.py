@@ -33,7 +33,7 @@ file from params/ (e.g. params/planner_node.yaml), and supervise them:
 DDS discovery stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
 unless that variable is set; ROS_DOMAIN_ID is passed on as set.
 The same suite for `ros2 launch` on a machine with ROS 2 Jazzy from apt:
-  ros2 launch planner_node suite.launch.py [params_file:=FILE]
+  ros2 launch terrain_bringup suite.launch.py [profile:=sim] [params_file:=FILE]
 """
 
 EPILOG = """\
