@@ -100,7 +100,8 @@ def bench(args: argparse.Namespace, tmp: Path, domain: int, suite_down: threadin
 
     from terrain_jump.cli.call import PlanJumpClient
     from terrain_jump.cli.demo import check_single_server
-    from terrain_jump.planning.service import PlanningService, PlanRequest
+    from terrain_jump.planning.request import PlanRequest
+    from terrain_jump.planning.service import PlanningService
     from terrain_jump.resources import default_params_dir
     from terrain_jump.ros import conversions
 

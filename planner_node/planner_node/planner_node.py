@@ -271,7 +271,7 @@ class PlannerNode(Node):
 
     # -- /plan_jump ----------------------------------------------------------
     def _make_request(self, request: PlanJump.Request) -> Any:
-        from terrain_jump.planning.service import PlanRequest
+        from terrain_jump.planning.request import PlanRequest
 
         terrain = request.terrain.strip() or str(self.get_parameter("default_terrain").value)
         nodes = int(request.nodes_per_phase) or int(

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from terrain_jump.commands import HermiteCommand
 from terrain_jump.errors import PlanFileError
 
 PLAN_FILE_FORMAT = "terrain_jump.plan/1"
@@ -104,6 +105,15 @@ class Plan:
     def duration_s(self) -> float:
         """Time from the start of motion to the end of the plan."""
         return float(self.time[-1] - self.time[0])
+
+    def command(self) -> HermiteCommand:
+        """The actuator command this plan asks for: the cubic Hermite curve through
+        (time, z_d, zdot_d), which is also what the drive's PVT mode interpolates.
+
+        Raises :class:`~terrain_jump.errors.CommandError` for samples no command can
+        follow (unequal lengths, NaN, times not increasing).
+        """
+        return HermiteCommand.from_samples(self.time, self.z_d, self.zdot_d)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON dictionary (with a format tag)."""

@@ -10,7 +10,6 @@ from terrain_jump.cli.main import main
 from terrain_jump.cli.plan import parse_heights
 from terrain_jump.params import load_model_params
 from terrain_jump.plan import load_plan
-from terrain_jump.planning.planner import command_of_plan
 from terrain_jump.resources import default_params_dir
 from terrain_jump.simulation.simulator import simulate
 
@@ -32,7 +31,7 @@ def test_plan_json_and_plan_file_that_simulate_executes(cli, tmp_path):
     assert abs(summary["predicted_apex_height_m"] - 0.05) <= 0.002 * 0.05
     assert plot.stat().st_size > 10_000
     plan = load_plan(out_file)
-    sim = simulate(load_model_params("rigid"), command_of_plan(plan))
+    sim = simulate(load_model_params("rigid"), plan.command())
     assert abs(sim.hop_height_m - 0.05) < 0.01 * 0.05
     # And through the simulate subcommand, as a user would.
     code, out, _ = cli("simulate", str(out_file), "--terrain", "rigid", "--json")

@@ -7,7 +7,8 @@ import json
 import pytest
 
 from terrain_jump.cli.main import main
-from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.planning.request import PlanRequest
+from terrain_jump.planning.service import PlanningService
 from terrain_jump.resources import default_params_dir
 
 pytestmark = pytest.mark.usefixtures("private_cache")

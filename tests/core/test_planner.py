@@ -18,7 +18,7 @@ import pytest
 from terrain_jump.errors import PlanningError
 from terrain_jump.params import load_model_params
 from terrain_jump.planning import continuation, nlp
-from terrain_jump.planning.planner import command_of_plan, plan_jump
+from terrain_jump.planning.planner import plan_jump
 from terrain_jump.resources import default_params_dir
 from terrain_jump.simulation.simulator import simulate
 
@@ -68,7 +68,7 @@ def test_every_plan_hits_its_target_in_the_simulator_within_1_percent(params, sw
     for entry in sweeps[terrain]:
         assert entry.outcome.success, entry.outcome.message
         plan = entry.outcome.plan
-        sim = simulate(params[terrain], command_of_plan(plan), saturate_current=False)
+        sim = simulate(params[terrain], plan.command(), saturate_current=False)
         assert sim.left_ground, f"{entry.target_m}: {sim.message}"
         error = (sim.hop_height_m - entry.target_m) / entry.target_m
         if abs(error) > 0.01:
@@ -84,7 +84,7 @@ def test_force_and_stroke_limits_hold_between_nodes(params, sweeps, terrain):
     limits = params[terrain].limits
     for entry in sweeps[terrain]:
         plan = entry.outcome.plan
-        sim = simulate(params[terrain], command_of_plan(plan), saturate_current=False)
+        sim = simulate(params[terrain], plan.command(), saturate_current=False)
         during = sim.time_s <= plan.apex_time_s
         force = np.abs(sim.motor_force_n[during]).max()
         stroke = np.abs(sim.state("z_m") - sim.state("z_r"))[during].max()
@@ -122,7 +122,7 @@ def test_rigid_plans_fall_short_on_poppy_seeds(params, sweeps, target, at_most):
     """The paper's control group (section V): rigid-ground plans run on grains
     reach far less than asked (paper: 60 mm asked, 40 reached; 90 asked, 23)."""
     entry = next(e for e in sweeps["rigid"] if math.isclose(e.target_m, target))
-    sim = simulate(params["poppy_seeds"], command_of_plan(entry.outcome.plan))
+    sim = simulate(params["poppy_seeds"], entry.outcome.plan.command())
     reached = sim.hop_height_m or 0.0
     assert reached < at_most * target, reached
 
@@ -191,7 +191,7 @@ def test_acceleration_feedforward_is_modelled_as_the_simulator_executes_it(param
     outcome = plan_jump(with_aff, 0.07, time_limit_s=WALL_GUARD_S)
     without = plan_jump(rigid, 0.07, time_limit_s=WALL_GUARD_S)
     assert outcome.success and without.success, outcome.message
-    sim = simulate(with_aff, command_of_plan(outcome.plan))
+    sim = simulate(with_aff, outcome.plan.command())
     assert abs(sim.hop_height_m - 0.07) <= 0.01 * 0.07
     assert abs(outcome.target_offset_m - without.target_offset_m) < 1e-4
 

@@ -11,7 +11,8 @@ import pytest
 
 from terrain_jump.errors import ParameterError
 from terrain_jump.params import load_model_params
-from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.planning.request import PlanRequest
+from terrain_jump.planning.service import PlanningService
 from terrain_jump.planning.solution_cache import SolutionCache
 from terrain_jump.resources import default_params_dir
 

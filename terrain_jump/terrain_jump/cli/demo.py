@@ -342,7 +342,6 @@ def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Even
 def _simulate_all(asked: list[Asked]) -> list[tuple[Row, Any, Any]]:
     """(row, plan, simulation) for each plan on its terrain, and rigid on poppy seeds."""
     from terrain_jump.params import load_model_params
-    from terrain_jump.planning.planner import command_of_plan
     from terrain_jump.simulation.simulator import simulate
 
     by_terrain = {a.terrain: a for a in asked if a.success}
@@ -354,7 +353,7 @@ def _simulate_all(asked: list[Asked]) -> list[tuple[Row, Any, Any]]:
         a = by_terrain[plan_terrain]
         plan = a.plan
         say(f"simulating the {plan_terrain} plan on {executed_on} ...")
-        sim = simulate(load_model_params(executed_on), command_of_plan(plan))
+        sim = simulate(load_model_params(executed_on), plan.command())
         say(f"  {sim.message}")
         out.append((Row(
             plan_terrain=plan_terrain, executed_on=executed_on,

@@ -15,7 +15,8 @@ from terrain_jump.params import load_model_params, terrain_names
 from terrain_jump.plan import Plan, plan_summary, save_plan
 from terrain_jump.planning import continuation, nlp
 from terrain_jump.planning.planner import MAX_NODES, MIN_NODES
-from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.planning.request import PlanRequest
+from terrain_jump.planning.service import PlanningService
 from terrain_jump.resources import default_params_dir
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -165,11 +166,10 @@ def run_plan(args: argparse.Namespace) -> int:
     if plan is not None and args.out:
         save_plan(plan, args.out)
     if plan is not None and args.plot:
-        from terrain_jump.planning.planner import command_of_plan
         from terrain_jump.plots.plan import plot_plan
         from terrain_jump.simulation.simulator import simulate
 
-        sim = simulate(load_model_params(args.terrain, args.params_dir), command_of_plan(plan))
+        sim = simulate(load_model_params(args.terrain, args.params_dir), plan.command())
         plot_plan(plan, args.plot, simulation=sim)
         summary["plot"] = str(args.plot)
     if args.json:

@@ -182,7 +182,7 @@ def _prepare(args: argparse.Namespace) -> tuple[Any, HermiteCommand, str, Path |
     terrain = args.terrain
     if args.plan is not None:
         plan = load_plan(args.plan)
-        command = HermiteCommand.from_samples(plan.time, plan.z_d, plan.zdot_d)
+        command = plan.command()
         terrain = terrain or plan.terrain
         source = f"plan {plan.id!r} ({args.plan}, made for {plan.terrain})"
     else:

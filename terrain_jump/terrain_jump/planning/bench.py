@@ -27,7 +27,8 @@ from typing import Any
 from terrain_jump.params import load_model_params
 from terrain_jump.planning import nlp
 from terrain_jump.planning.planner import plan_jump
-from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.planning.request import PlanRequest
+from terrain_jump.planning.service import PlanningService
 
 DEFAULT_TARGETS = {
     "rigid": [round(0.03 + 0.005 * k, 3) for k in range(15)],  # 30..100 mm

@@ -1,25 +1,29 @@
-"""Jump planning: solve the collocation NLP, verify by simulation, make a Plan.
+"""Jump planning as a pipeline of named stages, and ``plan_jump``, which runs them.
 
-``plan_jump`` is the one call a node, the CLI or a script makes. It
+``plan_jump`` is the one call a node, the CLI or a script makes. It refuses at
+once a target outside the terrain's reachable range (no long failing solve),
+then runs these stages, each a function of one input and one output, so that
+the executor and experiments can run one of them alone:
 
-1. refuses at once a target outside the terrain's reachable range (no
-   long failing solve);
-2. solves the NLP of :mod:`terrain_jump.planning.nlp` from zeros (as the paper did) or
-   warm-started from a cached neighbouring solution;
-3. executes the plan's command in the forward simulator (the same model,
-   integrated adaptively to 1e-6 instead of by the trapezoidal rule) and, if the hop
-   misses the target by more than ``VERIFY_TOLERANCE``, re-solves warm with
-   the NLP's target shifted by the miss: the trapezoidal rule at 31 nodes per
-   phase is off by 1-3 % in hop height, which this removes. The same check
-   looks at the force and stroke between nodes (the executed trajectory, with
-   no current limit) and tightens the NLP's limits by any overshoot;
-4. returns a :class:`terrain_jump.plan.Plan` with the predicted states,
+1. :func:`initial_guess`: where IPOPT starts, from zeros (as the paper did) or
+   from a neighbouring solution (a cached one, say), dropping a neighbour of
+   another formulation;
+2. :func:`solve_nlp`: one IPOPT solve of :mod:`terrain_jump.planning.nlp`, its
+   IPOPT status mapped to a :class:`~terrain_jump.planning.outcome.PlanStatus`;
+3. :func:`verify_solution`: the solution's command executed in the forward simulator
+   (the same model, integrated adaptively to 1e-6 instead of by the trapezoidal
+   rule, with no current limit), giving the hop's miss and the peak force and stroke
+   between nodes;
+4. :func:`correct_aim`: when the hop misses by more than ``VERIFY_TOLERANCE`` or a
+   limit is overshot, the NLP's target shifted by the miss and its limits tightened
+   by the overshoot (the trapezoidal rule at 31 nodes per phase is off by 1-3 % in
+   hop height, which this removes), for a warm re-solve;
+5. :func:`package_plan`: a :class:`terrain_jump.plan.Plan` with the predicted states,
    forces, solver statistics and the parameter set used.
 """
 
 from __future__ import annotations
 
-import math
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -28,12 +32,44 @@ import numpy as np
 
 from terrain_jump import model
 from terrain_jump.commands import HermiteCommand
-from terrain_jump.errors import PlanningError
 from terrain_jump.params import ModelParams
 from terrain_jump.plan import Plan
 from terrain_jump.planning import nlp
-from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S, NODES_PER_PHASE_RANGE
+from terrain_jump.planning.outcome import PlanOutcome, PlanStatus
+from terrain_jump.planning.request import (
+    DEFAULT_TIME_LIMIT_S,
+    MAX_NODES,
+    MAX_TARGET_M,
+    MIN_NODES,
+    check_nodes,
+    check_target,
+    check_time_limit,
+)
 from terrain_jump.simulation.simulator import SimulationResult, simulate
+
+__all__ = [
+    "MAX_NODES",
+    "MAX_TARGET_M",
+    "MIN_NODES",
+    "Aim",
+    "CorrectionInput",
+    "GuessInput",
+    "Neighbour",
+    "PackageInput",
+    "PlanOutcome",
+    "SolveInput",
+    "Solved",
+    "StartPoint",
+    "Verification",
+    "VerifyInput",
+    "correct_aim",
+    "initial_guess",
+    "out_of_range",
+    "package_plan",
+    "plan_jump",
+    "solve_nlp",
+    "verify_solution",
+]
 
 VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcting re-solve
 MAX_CORRECTIONS = 3
@@ -41,242 +77,255 @@ MAX_CORRECTIONS = 3
 # within 1e-7 m of an rtol 1e-10 run and the simulation 30-40 % faster than at 1e-8.
 VERIFY_RTOL = 1e-6
 VERIFY_ATOL = 1e-10
-MIN_NODES, MAX_NODES = NODES_PER_PHASE_RANGE
-MAX_TARGET_M = 10.0  # sanity bound, checked before any solve
 LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
 
-Guess = tuple[np.ndarray, np.ndarray, np.ndarray]
+Guess = tuple[np.ndarray, np.ndarray, np.ndarray]  # primal, lam_x, lam_g of an NLP solution
 
 
-@dataclass
-class PlanOutcome:
-    """What a planning attempt produced (a plan only when it succeeded)."""
-
-    success: bool
-    message: str
-    plan: Plan | None = None
-    solution: nlp.NLPSolution | None = None
-    simulation: SimulationResult | None = None
-    total_time_s: float = 0.0
-    solve_time_s: float = 0.0  # IPOPT time of all solves of this request
-    iterations: int = 0
-    corrections: int = 0
-    target_offset_m: float = 0.0  # NLP target minus the requested one (collocation error)
-    timings: dict[str, float] = field(default_factory=dict)
+# --- refusal before any solve ----------------------------------------------------------
 
 
-def check_nodes(nodes_per_phase: int, *, name: str = "nodes per phase", hint: str = "") -> None:
-    """Refuse a node count outside [MIN_NODES, MAX_NODES]; ``name`` and ``hint`` word
-    the message (a request field's name, what 0 stands for)."""
-    if isinstance(nodes_per_phase, bool) or not isinstance(nodes_per_phase, (int, np.integer)):
-        raise PlanningError(f"{name} must be an integer, got {nodes_per_phase!r}")
-    if not MIN_NODES <= nodes_per_phase <= MAX_NODES:
-        raise PlanningError(
-            f"{name} must be in [{MIN_NODES}, {MAX_NODES}]{hint}, got {nodes_per_phase}"
-        )
+def out_of_range(
+    params: ModelParams, target_apex_height_m: float, reachable: tuple[float, float] | None
+) -> str | None:
+    """Why ``target_apex_height_m`` is outside ``reachable`` = (lowest, highest) hop
+    height on this terrain, or None when it is inside (or the range is not known)."""
+    if reachable is None:
+        return None
+    low, high = reachable
+    if low <= target_apex_height_m <= high:
+        return None
+    return (
+        f"target {target_apex_height_m * 1e3:.1f} mm is outside the reachable range "
+        f"on {params.terrain.name}: {low * 1e3:.1f} to {high * 1e3:.1f} mm "
+        f"(within the limits |F_m| <= {params.limits.max_motor_force_n:g} N, "
+        f"|z_m - z_r| <= {params.limits.max_actuator_stroke_m * 1e3:g} mm)"
+    )
 
 
-def check_target(target_apex_height_m: float, *, name: str = "target apex height") -> None:
-    """Refuse a target that is not a finite height in (0, MAX_TARGET_M] metres.
-
-    ``name`` is how the message calls the value (a request field's name, say).
-    """
-    value = target_apex_height_m
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-        raise PlanningError(f"{name} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise PlanningError(f"{name} must be finite, got {value!r}")
-    if value <= 0.0:
-        raise PlanningError(f"{name} must be > 0 m (the rise of the rod at apex), got {value!r}")
-    if value > MAX_TARGET_M:
-        raise PlanningError(
-            f"{name} must be at most {MAX_TARGET_M:g} m (a hop of this robot is "
-            f"centimetres), got {value!r}"
-        )
+# --- stage 1: initial guess ---------------------------------------------------------------
 
 
-def _limit_excess(
-    params: ModelParams, simulation: SimulationResult, solution: nlp.NLPSolution
-) -> tuple[float, float]:
-    """Peak |F_m| and |z_m - z_r| of the executed plan (up to its apex), over the limits."""
+@dataclass(frozen=True)
+class Neighbour:
+    """A solution to warm-start from: of a nearby target, and of the same NLP."""
+
+    guess: Guess
+    source: str = ""  # recorded as the plan's warm_start_from ("cache:rigid:50.0mm", a plan id)
+    target_offset_m: float = 0.0  # its NLP target minus its requested one (collocation error)
+
+
+@dataclass(frozen=True)
+class GuessInput:
+    """The NLP to start and the neighbour offered (None: start from zeros)."""
+
+    problem: nlp.JumpNLP
+    neighbour: Neighbour | None = None
+
+
+@dataclass(frozen=True)
+class StartPoint:
+    """Where the first solve starts."""
+
+    guess: Guess | None  # None: from zeros, the paper's cold start
+    source: str = ""
+    target_offset_m: float = 0.0  # added to the NLP's target from the first solve on
+    dropped: bool = False  # a neighbour was offered but is of another formulation
+
+    @property
+    def warm(self) -> bool:
+        """True when the solve starts from a neighbour's solution."""
+        return self.guess is not None
+
+
+def initial_guess(step: GuessInput) -> StartPoint:
+    """Start from the neighbour's solution and its target offset (which saves a
+    correcting re-solve), or from zeros when there is none or when it has another NLP's
+    shapes (another node count, schedule or formulation)."""
+    neighbour = step.neighbour
+    if neighbour is None:
+        return StartPoint(None)
+    if not step.problem.accepts(neighbour.guess):
+        return StartPoint(None, dropped=True)
+    return StartPoint(neighbour.guess, neighbour.source, neighbour.target_offset_m)
+
+
+# --- stage 2: solve ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Aim:
+    """What the NLP is asked for: its hop-height condition [m] and the (force, stroke)
+    factors (<= 1) tightening its limits."""
+
+    nlp_target_m: float
+    limit_scale: tuple[float, float] = (1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class SolveInput:
+    """One IPOPT solve: the NLP, what it aims at, where it starts, and its caps."""
+
+    problem: nlp.JumpNLP
+    aim: Aim
+    guess: Guess | None = None
+    max_iter: int = 1000
+    # IPOPT's own wall-time limit applies to each solve (solvers are built per limit,
+    # so it is the request's limit, not what remains of it).
+    time_limit_s: float = DEFAULT_TIME_LIMIT_S
+
+
+@dataclass(frozen=True)
+class Solved:
+    """One solve's solution and what its IPOPT status means."""
+
+    solution: nlp.NLPSolution
+    build_time_s: float  # building the solver on first use (not part of IPOPT's time)
+    failure: PlanStatus | None = None  # None: converged; else TIME_LIMIT or SOLVER_FAILED
+    reason: str = ""  # why it failed, in words (empty when converged)
+
+    @property
+    def converged(self) -> bool:
+        """True when IPOPT converged."""
+        return self.failure is None
+
+
+def solve_nlp(step: SolveInput) -> Solved:
+    """Solve the NLP once; a failed solve is mapped to TIME_LIMIT (IPOPT's wall clock)
+    or SOLVER_FAILED (iteration limit, infeasible, any other status)."""
+    t0 = time.perf_counter()
+    solution = step.problem.solve(
+        step.aim.nlp_target_m, guess=step.guess, max_iter=step.max_iter,
+        time_limit_s=step.time_limit_s, limit_scale=step.aim.limit_scale,
+    )
+    build_time_s = time.perf_counter() - t0 - solution.solve_time_s
+    if solution.success:
+        return Solved(solution, build_time_s)
+    status = solution.status
+    if status == "Maximum_WallTime_Exceeded":
+        return Solved(solution, build_time_s, PlanStatus.TIME_LIMIT,
+                      f"IPOPT hit the time limit of {step.time_limit_s:g} s ({status})")
+    if status == "Maximum_Iterations_Exceeded":
+        why = f"IPOPT hit its iteration limit of {step.max_iter} ({status})"
+    else:
+        why = f"IPOPT did not converge ({status})"
+    return Solved(solution, build_time_s, PlanStatus.SOLVER_FAILED, why)
+
+
+# --- stage 3: verify ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class VerifyInput:
+    """A converged solution and the hop height it must reach in simulation."""
+
+    params: ModelParams
+    solution: nlp.NLPSolution
+    target_apex_height_m: float
+
+
+@dataclass(frozen=True)
+class Verification:
+    """How the solution's command does in the forward simulator."""
+
+    simulation: SimulationResult
+    target_apex_height_m: float
+    hop_height_m: float | None  # None: the robot never left the ground
+    force_excess: float  # peak |F_m| up to the apex over its limit (> 1: overshot)
+    stroke_excess: float  # peak |z_m - z_r| up to the apex over its limit
+    time_s: float = 0.0  # wall-clock time of the simulation
+
+    @property
+    def miss_m(self) -> float:
+        """Simulated hop minus target [m] (a hop that never left the ground counts 0)."""
+        return (self.hop_height_m or 0.0) - self.target_apex_height_m
+
+    @property
+    def within_limits(self) -> bool:
+        """True when force and stroke stay within their limits between nodes too."""
+        return self.force_excess <= 1.0 and self.stroke_excess <= 1.0
+
+    @property
+    def passed(self) -> bool:
+        """True when the hop is within VERIFY_TOLERANCE of its target, within the limits."""
+        return (abs(self.miss_m) <= VERIFY_TOLERANCE * self.target_apex_height_m
+                and self.within_limits)
+
+
+def verify_solution(step: VerifyInput) -> Verification:
+    """Execute the solution's command (cubic Hermite through z_d, zdot_d, as a plan of
+    it would) in the simulator, without the current limit so that a force beyond it
+    between nodes shows, and measure the hop's miss and the limits' excess."""
+    params, solution = step.params, step.solution
+    t0 = time.perf_counter()
+    command = HermiteCommand.from_samples(solution.time_s, solution.command[0],
+                                          solution.command[1])
+    simulation = simulate(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
+                          saturate_current=False)
     during = simulation.time_s <= solution.time_s[-1]
     force = float(np.max(np.abs(simulation.motor_force_n[during])))
     stroke = float(np.max(np.abs(simulation.state("z_m") - simulation.state("z_r"))[during]))
-    return (force / params.limits.max_motor_force_n,
-            stroke / params.limits.max_actuator_stroke_m)
-
-
-def _command_of(solution: nlp.NLPSolution) -> HermiteCommand:
-    return HermiteCommand.from_samples(solution.time_s, solution.command[0], solution.command[1])
-
-
-def plan_jump(
-    params: ModelParams,
-    target_apex_height_m: float,
-    *,
-    nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
-    guess: Guess | None = None,
-    guess_id: str = "",
-    time_limit_s: float = DEFAULT_TIME_LIMIT_S,
-    max_iter: int = 1000,
-    verify: bool = True,
-    reachable: tuple[float, float] | None = None,
-    target_offset_m: float = 0.0,
-) -> PlanOutcome:
-    """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
-
-    ``guess`` (primal, lam_x, lam_g of a solution of the same NLP) warm-starts
-    IPOPT; otherwise the solve starts from zeros. ``target_offset_m`` is added
-    to the NLP's hop-height condition from the start (a neighbour's correction,
-    see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve.
-    ``reachable`` = (lowest,
-    highest) hop heights of this terrain: a target outside is refused before
-    any solve. ``time_limit_s`` caps the wall-clock time of IPOPT (all solves).
-    """
-    start = time.perf_counter()
-    check_target(target_apex_height_m)
-    check_nodes(nodes_per_phase)
-    if not (math.isfinite(time_limit_s) and time_limit_s > 0.0):
-        raise PlanningError(f"time limit must be > 0 s, got {time_limit_s!r}")
-    terrain = params.terrain.name
-    if reachable is not None:
-        low, high = reachable
-        if not low <= target_apex_height_m <= high:
-            return PlanOutcome(
-                False,
-                f"target {target_apex_height_m * 1e3:.1f} mm is outside the reachable range "
-                f"on {terrain}: {low * 1e3:.1f} to {high * 1e3:.1f} mm "
-                f"(within the limits |F_m| <= {params.limits.max_motor_force_n:g} N, "
-                f"|z_m - z_r| <= {params.limits.max_actuator_stroke_m * 1e3:g} mm)",
-                total_time_s=time.perf_counter() - start,
-            )
-    problem = nlp.get_nlp(params, nodes_per_phase)
-    if guess is not None and not problem.accepts(guess):
-        guess, guess_id, target_offset_m = None, "", 0.0  # another formulation's solution
-    timings: dict[str, float] = {}
-    nlp_target = target_apex_height_m + target_offset_m
-    total_solve = 0.0
-    iterations = 0
-    corrections = 0
-    simulation: SimulationResult | None = None
-    current_guess = guess
-    limit_scale = (1.0, 1.0)
-    solution: nlp.NLPSolution | None = None
-
-    def failed(message: str) -> PlanOutcome:
-        return PlanOutcome(
-            False, message, solution=solution, simulation=simulation,
-            total_time_s=time.perf_counter() - start, solve_time_s=total_solve,
-            iterations=iterations, corrections=corrections, timings=timings,
-        )
-
-    while True:
-        if total_solve >= time_limit_s:
-            return failed(
-                f"time limit of {time_limit_s:g} s reached before the plan hit its target "
-                f"in simulation (IPOPT: Maximum_WallTime_Exceeded)"
-            )
-        t0 = time.perf_counter()
-        # IPOPT's own wall-time limit applies to each solve (solvers are built per
-        # limit, so the limit is the request's, not what remains of it).
-        solution = problem.solve(
-            nlp_target, guess=current_guess, max_iter=max_iter, time_limit_s=time_limit_s,
-            limit_scale=limit_scale,
-        )
-        # IPOPT's time only; building a solver on first use is reported apart.
-        timings[f"solve_{corrections}"] = solution.solve_time_s
-        timings[f"build_{corrections}"] = time.perf_counter() - t0 - solution.solve_time_s
-        total_solve += solution.solve_time_s
-        iterations += solution.iterations
-        if not solution.success:
-            status = solution.status
-            if status == "Maximum_WallTime_Exceeded":
-                why = f"IPOPT hit the time limit of {time_limit_s:g} s ({status})"
-            elif status == "Maximum_Iterations_Exceeded":
-                why = f"IPOPT hit its iteration limit of {max_iter} ({status})"
-            else:
-                why = f"IPOPT did not converge ({status})"
-            return failed(f"no plan for {target_apex_height_m * 1e3:.1f} mm on {terrain}: {why}")
-        if not verify:
-            break
-        t0 = time.perf_counter()
-        # Without the current limit, so a force beyond it between nodes shows.
-        simulation = simulate(params, _command_of(solution), rtol=VERIFY_RTOL,
-                              atol=VERIFY_ATOL, saturate_current=False)
-        timings[f"verify_{corrections}"] = time.perf_counter() - t0
-        hop = simulation.hop_height_m
-        miss = (hop or 0.0) - target_apex_height_m
-        force_excess, stroke_excess = _limit_excess(params, simulation, solution)
-        if (abs(miss) <= VERIFY_TOLERANCE * target_apex_height_m
-                and force_excess <= 1.0 and stroke_excess <= 1.0):
-            break
-        if corrections >= MAX_CORRECTIONS or hop is None:
-            return failed(
-                f"the plan for {target_apex_height_m * 1e3:.1f} mm on {terrain} reaches "
-                f"{(hop or 0.0) * 1e3:.2f} mm in simulation after {corrections} corrections"
-                f" (peak force {force_excess * params.limits.max_motor_force_n:.1f} N, "
-                f"stroke {stroke_excess * params.limits.max_actuator_stroke_m * 1e3:.1f} mm)"
-            )
-        nlp_target -= miss
-        if force_excess > 1.0:
-            limit_scale = (limit_scale[0] / force_excess * LIMIT_BACKOFF, limit_scale[1])
-        if stroke_excess > 1.0:
-            limit_scale = (limit_scale[0], limit_scale[1] / stroke_excess * LIMIT_BACKOFF)
-        corrections += 1
-        current_guess = (solution.primal, solution.lam_x, solution.lam_g)
-
-    predicted = (
-        simulation.hop_height_m
-        if simulation is not None and simulation.hop_height_m is not None
-        else float(solution.states[2, -1] - solution.states[2, 0])
-    )
-    plan = _make_plan(
-        params,
-        solution,
-        target_apex_height_m,
-        predicted,
-        solve_time_s=total_solve,
-        iterations=iterations,
-        warm_start_from=guess_id if guess is not None else "",
-    )
-    start_kind = "warm" if guess is not None else "cold"
-    corrected = (
-        f", {corrections} correction{'s' if corrections != 1 else ''}" if corrections else ""
-    )
-    message = (
-        f"planned {target_apex_height_m * 1e3:.1f} mm on {terrain}: predicted "
-        f"{predicted * 1e3:.2f} mm, {iterations} iterations, "
-        f"{total_solve * 1e3:.0f} ms ({start_kind} start{corrected})"
-    )
-    return PlanOutcome(
-        True,
-        message,
-        plan=plan,
-        solution=solution,
+    return Verification(
         simulation=simulation,
-        total_time_s=time.perf_counter() - start,
-        solve_time_s=total_solve,
-        iterations=iterations,
-        corrections=corrections,
-        target_offset_m=nlp_target - target_apex_height_m,
-        timings=timings,
+        target_apex_height_m=step.target_apex_height_m,
+        hop_height_m=simulation.hop_height_m,
+        force_excess=force / params.limits.max_motor_force_n,
+        stroke_excess=stroke / params.limits.max_actuator_stroke_m,
+        time_s=time.perf_counter() - t0,
     )
 
 
-def _make_plan(
-    params: ModelParams,
-    solution: nlp.NLPSolution,
-    target: float,
-    predicted: float,
-    *,
-    solve_time_s: float,
-    iterations: int,
-    warm_start_from: str,
-) -> Plan:
-    """Convert an NLP solution into a Plan (positions relative to the rest state)."""
-    rest = model.rest_state(params)
+# --- stage 4: correct --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CorrectionInput:
+    """The aim of the last solve and how its solution did in simulation."""
+
+    aim: Aim
+    verification: Verification
+
+
+def correct_aim(step: CorrectionInput) -> Aim:
+    """The next solve's aim: the NLP's target shifted by the simulated miss, and each
+    limit that was overshot between nodes tightened by the overshoot (and a little
+    more, LIMIT_BACKOFF)."""
+    v = step.verification
+    force_scale, stroke_scale = step.aim.limit_scale
+    if v.force_excess > 1.0:
+        force_scale = force_scale / v.force_excess * LIMIT_BACKOFF
+    if v.stroke_excess > 1.0:
+        stroke_scale = stroke_scale / v.stroke_excess * LIMIT_BACKOFF
+    return Aim(step.aim.nlp_target_m - v.miss_m, (force_scale, stroke_scale))
+
+
+# --- stage 5: package --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PackageInput:
+    """A final solution and what the plan records about how it was found."""
+
+    params: ModelParams
+    solution: nlp.NLPSolution
+    target_apex_height_m: float
+    verification: Verification | None = None  # None: unverified, the NLP's own hop predicts
+    solve_time_s: float = 0.0  # IPOPT time of all solves
+    iterations: int = 0  # of all solves
+    warm_start_from: str = ""
+
+
+def package_plan(step: PackageInput) -> Plan:
+    """The Plan of a solution: positions relative to the rest state, the predicted hop
+    (simulated if verified), solver statistics and the parameter set used."""
+    params, solution = step.params, step.solution
     st = solution.states
-    stamp = time.time()
+    if step.verification is not None and step.verification.hop_height_m is not None:
+        predicted = step.verification.hop_height_m
+    else:
+        predicted = float(st[2, -1] - st[2, 0])
+    rest = model.rest_state(params)
+    target = step.target_apex_height_m
     plan_id = (
         f"{params.terrain.name}-{target * 1e3:.1f}mm-{params.fingerprint()[:8]}-"
         f"{uuid.uuid4().hex[:8]}"
@@ -303,16 +352,131 @@ def _make_plan(
         motor_force=[float(v) for v in solution.motor_force_n],
         ground_force=[float(v) for v in solution.ground_force_n],
         solver_status=solution.status,
-        iterations=int(iterations),
-        solve_time_s=float(solve_time_s),
+        iterations=int(step.iterations),
+        solve_time_s=float(step.solve_time_s),
         constraint_violation=float(solution.constraint_violation),
         objective=float(solution.objective),
-        warm_start_from=warm_start_from,
-        stamp_unix_s=stamp,
+        warm_start_from=step.warm_start_from,
+        stamp_unix_s=time.time(),
         parameters_yaml=params.to_yaml(),
     )
 
 
-def command_of_plan(plan: Plan) -> HermiteCommand:
-    """The actuator command a plan asks for (cubic Hermite through z_d, zdot_d)."""
-    return HermiteCommand.from_samples(plan.time, plan.z_d, plan.zdot_d)
+# --- the pipeline --------------------------------------------------------------------------
+
+
+@dataclass
+class _Tally:
+    """What the solves of one request add up to, for its outcome."""
+
+    start: float  # perf_counter at the request's start
+    solve_time_s: float = 0.0
+    iterations: int = 0
+    corrections: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def add(self, solved: Solved) -> None:
+        # IPOPT's time only; building a solver on first use is reported apart.
+        self.timings[f"solve_{self.corrections}"] = solved.solution.solve_time_s
+        self.timings[f"build_{self.corrections}"] = solved.build_time_s
+        self.solve_time_s += solved.solution.solve_time_s
+        self.iterations += solved.solution.iterations
+
+    def outcome(self, status: PlanStatus, message: str, solved: Solved,
+                verification: Verification | None, *, plan: Plan | None = None,
+                target_offset_m: float = 0.0) -> PlanOutcome:
+        return PlanOutcome(
+            status, message, plan=plan, solution=solved.solution,
+            simulation=None if verification is None else verification.simulation,
+            total_time_s=time.perf_counter() - self.start, solve_time_s=self.solve_time_s,
+            iterations=self.iterations, corrections=self.corrections,
+            target_offset_m=target_offset_m, timings=self.timings,
+        )
+
+
+def plan_jump(
+    params: ModelParams,
+    target_apex_height_m: float,
+    *,
+    nodes_per_phase: int = nlp.DEFAULT_NODES_PER_PHASE,
+    guess: Guess | None = None,
+    guess_id: str = "",
+    time_limit_s: float = DEFAULT_TIME_LIMIT_S,
+    max_iter: int = 1000,
+    verify: bool = True,
+    reachable: tuple[float, float] | None = None,
+    target_offset_m: float = 0.0,
+) -> PlanOutcome:
+    """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
+
+    ``guess`` (primal, lam_x, lam_g of a solution of the same NLP) warm-starts
+    IPOPT; otherwise the solve starts from zeros. ``target_offset_m`` is added
+    to the NLP's hop-height condition from the start (a neighbour's correction,
+    see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve.
+    ``reachable`` = (lowest, highest) hop heights of this terrain: a target outside
+    is refused (OUT_OF_RANGE) before any solve. ``time_limit_s`` caps the wall-clock
+    time of IPOPT (all solves). Raises
+    :class:`~terrain_jump.planning.request.RequestError` for a malformed argument.
+    """
+    start = time.perf_counter()
+    check_target(target_apex_height_m)
+    check_nodes(nodes_per_phase)
+    check_time_limit(time_limit_s)
+    refusal = out_of_range(params, target_apex_height_m, reachable)
+    if refusal is not None:
+        return PlanOutcome(PlanStatus.OUT_OF_RANGE, refusal,
+                           total_time_s=time.perf_counter() - start)
+    problem = nlp.get_nlp(params, nodes_per_phase)
+    offered = None if guess is None else Neighbour(guess, guess_id, target_offset_m)
+    begin = initial_guess(GuessInput(problem, offered))
+    aim = Aim(target_apex_height_m + begin.target_offset_m)
+    tally = _Tally(start)
+    what = f"{target_apex_height_m * 1e3:.1f} mm on {params.terrain.name}"
+    current = begin.guess
+    verification: Verification | None = None
+    while True:
+        solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s))
+        tally.add(solved)
+        if solved.failure is not None:
+            return tally.outcome(solved.failure, f"no plan for {what}: {solved.reason}",
+                                 solved, verification)
+        if not verify:
+            break
+        verification = verify_solution(VerifyInput(params, solved.solution,
+                                                   target_apex_height_m))
+        tally.timings[f"verify_{tally.corrections}"] = verification.time_s
+        if verification.passed:
+            break
+        if tally.corrections >= MAX_CORRECTIONS or verification.hop_height_m is None:
+            limits = params.limits
+            return tally.outcome(
+                PlanStatus.VERIFICATION_FAILED,
+                f"the plan for {what} reaches {(verification.hop_height_m or 0.0) * 1e3:.2f}"
+                f" mm in simulation after {tally.corrections} corrections"
+                f" (peak force {verification.force_excess * limits.max_motor_force_n:.1f} N, "
+                f"stroke {verification.stroke_excess * limits.max_actuator_stroke_m * 1e3:.1f}"
+                f" mm)", solved, verification)
+        aim = correct_aim(CorrectionInput(aim, verification))
+        tally.corrections += 1
+        s = solved.solution
+        current = (s.primal, s.lam_x, s.lam_g)
+        if tally.solve_time_s >= time_limit_s:  # the limit covers all solves of a request
+            return tally.outcome(
+                PlanStatus.TIME_LIMIT,
+                f"time limit of {time_limit_s:g} s reached before the plan hit its target "
+                f"in simulation (IPOPT: Maximum_WallTime_Exceeded)", solved, verification)
+
+    plan = package_plan(PackageInput(
+        params, solved.solution, target_apex_height_m, verification,
+        solve_time_s=tally.solve_time_s, iterations=tally.iterations,
+        warm_start_from=begin.source if begin.warm else "",
+    ))
+    n = tally.corrections
+    corrected = f", {n} correction{'s' if n != 1 else ''}" if n else ""
+    message = (
+        f"planned {what}: predicted {plan.predicted_apex_height_m * 1e3:.2f} mm, "
+        f"{tally.iterations} iterations, {tally.solve_time_s * 1e3:.0f} ms "
+        f"({'warm' if begin.warm else 'cold'} start{corrected})"
+    )
+    return tally.outcome(PlanStatus.PLANNED, message, solved, verification, plan=plan,
+                         target_offset_m=aim.nlp_target_m - target_apex_height_m)

@@ -1,7 +1,7 @@
 """The planning service: what the /plan_jump node wraps, free of ROS.
 
 It turns a request (target, terrain, options; 0 / empty meaning "default")
-into a response (success, message, plan), never raising for a bad request.
+into a response (status, message, plan), never raising for a bad request.
 It owns the parameter sets of the known terrains, their solution caches (warm
 starts) and reachable ranges, and serialises solves (IPOPT solvers are not
 shared between threads).
@@ -16,42 +16,43 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from terrain_jump.errors import ParameterError, PlanningError, TerrainJumpError
+from terrain_jump.errors import ParameterError, TerrainJumpError
 from terrain_jump.params import ModelParams, load_model_params, terrain_names
 from terrain_jump.plan import Plan
 from terrain_jump.planning import continuation, nlp
-from terrain_jump.planning.planner import (
+from terrain_jump.planning.outcome import PlanOutcome, PlanStatus
+from terrain_jump.planning.planner import Neighbour, out_of_range, plan_jump
+from terrain_jump.planning.request import (
+    DEFAULT_TIME_LIMIT_S,
     MAX_NODES,
     MIN_NODES,
-    check_nodes,
-    check_target,
-    plan_jump,
+    PlanRequest,
+    RequestError,
+    ResolvedRequest,
 )
-from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S
 from terrain_jump.planning.solution_cache import SolutionCache, default_cache_dir
 
+__all__ = ["PlanRequest", "PlanResponse", "PlanningService"]
+
 PREFILL_STEP_M = 0.005
-
-
-@dataclass(frozen=True)
-class PlanRequest:
-    """A planning request; 0 / empty fields take the service's defaults."""
-
-    target_apex_height_m: float
-    terrain: str = ""
-    nodes_per_phase: int = 0
-    cold_start: bool = False
-    time_limit_s: float = 0.0
+# Failures after which the target itself may be the cause (not the clock): a failed
+# warm start is retried from zeros, and the message names the unknown reachable range.
+_MAYBE_UNREACHABLE = frozenset({PlanStatus.SOLVER_FAILED, PlanStatus.VERIFICATION_FAILED})
 
 
 @dataclass
 class PlanResponse:
-    """Outcome of a request: a plan only when ``success``."""
+    """Outcome of a request: a plan only when its status is PLANNED."""
 
-    success: bool
+    status: PlanStatus
     message: str
     plan: Plan | None = None
     total_time_s: float = 0.0
+
+    @property
+    def success(self) -> bool:
+        """True when the response carries a verified plan."""
+        return self.status is PlanStatus.PLANNED
 
 
 class PlanningService:
@@ -150,58 +151,46 @@ class PlanningService:
         start = time.perf_counter()
         try:
             response = self._plan(request)
-        except TerrainJumpError as exc:
-            response = PlanResponse(False, str(exc))
+        except RequestError as exc:
+            response = PlanResponse(exc.status, str(exc))
+        except TerrainJumpError as exc:  # a broken parameter file, say: named in the message
+            response = PlanResponse(PlanStatus.INTERNAL_ERROR, str(exc))
         except Exception as exc:  # a bug must not take the service down
-            response = PlanResponse(False, f"internal error while planning: {exc!r}")
+            response = PlanResponse(PlanStatus.INTERNAL_ERROR,
+                                    f"internal error while planning: {exc!r}")
         response.total_time_s = time.perf_counter() - start
         return response
 
+    def resolve(self, request: PlanRequest) -> ResolvedRequest:
+        """``request`` checked and with this service's defaults filled in; raises
+        :class:`~terrain_jump.planning.request.RequestError` naming the field at fault."""
+        return request.resolve(
+            known_terrains=self.known_terrains(), default_terrain=self.default_terrain,
+            default_nodes_per_phase=self.default_nodes,
+            default_time_limit_s=self.default_time_limit_s,
+        )
+
     def _plan(self, request: PlanRequest) -> PlanResponse:
-        target = request.target_apex_height_m
-        check_target(target, name="target_apex_height")
-        terrain = request.terrain or self.default_terrain
-        known = self.known_terrains()
-        if terrain not in known:
-            raise PlanningError(f"unknown terrain {terrain!r}; known terrains: {', '.join(known)}")
-        nodes = request.nodes_per_phase or self.default_nodes
-        check_nodes(nodes, name="nodes_per_phase", hint=f" (0: default {self.default_nodes})")
-        time_limit = request.time_limit_s or self.default_time_limit_s
-        if not (math.isfinite(time_limit) and time_limit > 0.0):
-            raise PlanningError(f"time_limit must be > 0 s (0: default), got {time_limit!r}")
+        job = self.resolve(request)
+        target, terrain = job.target_apex_height_m, job.terrain
         params = self.params_for(terrain)
-        cache = self.cache_for(terrain, nodes)
+        cache = self.cache_for(terrain, job.nodes_per_phase)
         reachable = cache.load_reachable()
-        if reachable is not None and not reachable[0] <= target <= reachable[1]:
-            outcome = plan_jump(params, target, nodes_per_phase=nodes, reachable=reachable)
-            return PlanResponse(False, outcome.message)
-        guess = None
-        guess_id = ""
-        offset = 0.0
-        if not request.cold_start:
-            hit = cache.nearest(target)
-            if hit is not None:
-                guess, offset = hit.guess, hit.target_offset_m
-                guess_id = f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm"
+        refusal = out_of_range(params, target, reachable)
+        if refusal is not None:  # refused at once: no waiting for the solve lock
+            return PlanResponse(PlanStatus.OUT_OF_RANGE, refusal)
+        neighbour = None if job.cold_start else _cached_neighbour(cache, job)
         with self._solve_lock:
-            outcome = plan_jump(
-                params, target, nodes_per_phase=nodes, guess=guess, guess_id=guess_id,
-                time_limit_s=time_limit, target_offset_m=offset,
-            )
-            if not outcome.success and guess is not None and "time limit" not in outcome.message:
-                # the cached neighbour led nowhere: try from zeros once
-                outcome = plan_jump(params, target, nodes_per_phase=nodes,
-                                    time_limit_s=time_limit)
-        if outcome.success and outcome.solution is not None:
-            s = outcome.solution
-            cache.store(target, (s.primal, s.lam_x, s.lam_g), s.objective,
-                        outcome.target_offset_m)
+            outcome = _run(params, job, neighbour)
+            if neighbour is not None and outcome.status in _MAYBE_UNREACHABLE:
+                outcome = _run(params, job, None)  # the cached neighbour led nowhere
+        _store(cache, target, outcome)
         message = outcome.message
-        if not outcome.success and reachable is None and "time limit" not in message:
+        if reachable is None and outcome.status in _MAYBE_UNREACHABLE:
             message += (f" (the reachable range on {terrain} is not known yet: "
                         f"`terrain-jump reach --terrain {terrain}` finds it, as does the "
                         f"planner node at start-up)")
-        return PlanResponse(outcome.success, message, outcome.plan)
+        return PlanResponse(outcome.status, message, outcome.plan)
 
     # --- background work ------------------------------------------------
 
@@ -249,10 +238,34 @@ class PlanningService:
                         guess=None if hit is None else hit.guess,
                         target_offset_m=0.0 if hit is None else hit.target_offset_m,
                     )
-                if outcome.success and outcome.solution is not None:
-                    s = outcome.solution
-                    cache.store(target, (s.primal, s.lam_x, s.lam_g), s.objective,
-                                outcome.target_offset_m)
+                _store(cache, target, outcome)
                 if progress is not None:
                     progress(f"cache {terrain} {target * 1e3:.1f} mm: "
                              f"{'ok' if outcome.success else outcome.message}")
+
+
+def _cached_neighbour(cache: SolutionCache, job: ResolvedRequest) -> Neighbour | None:
+    """The cached solution nearest the request's target, to warm-start from."""
+    hit = cache.nearest(job.target_apex_height_m)
+    if hit is None:
+        return None
+    return Neighbour(hit.guess, f"cache:{job.terrain}:{hit.target_m * 1e3:.1f}mm",
+                     hit.target_offset_m)
+
+
+def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None) -> PlanOutcome:
+    """The planning pipeline for a resolved request, from ``neighbour`` or from zeros."""
+    return plan_jump(
+        params, job.target_apex_height_m, nodes_per_phase=job.nodes_per_phase,
+        guess=None if neighbour is None else neighbour.guess,
+        guess_id="" if neighbour is None else neighbour.source,
+        time_limit_s=job.time_limit_s,
+        target_offset_m=0.0 if neighbour is None else neighbour.target_offset_m,
+    )
+
+
+def _store(cache: SolutionCache, target_m: float, outcome: PlanOutcome) -> None:
+    """Keep a planned outcome's solution (and its NLP-target offset) for warm starts."""
+    if outcome.success and outcome.solution is not None:
+        s = outcome.solution
+        cache.store(target_m, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.target_offset_m)

@@ -1,0 +1,74 @@
+"""What a planning attempt came to: a status a program branches on, and the outcome.
+
+Every outcome and response carries a :class:`PlanStatus`; its message is for
+people (and worded for them), so no caller has to read the message to know what
+happened.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import TYPE_CHECKING
+
+from terrain_jump.plan import Plan
+
+if TYPE_CHECKING:  # only for annotations: keeps this module light, and free of cycles
+    from terrain_jump.planning.nlp import NLPSolution
+    from terrain_jump.simulation.simulator import SimulationResult
+
+
+class PlanStatus(StrEnum):
+    """How a planning request ended (the values are stable strings, for JSON and logs)."""
+
+    #: A plan that converged and hits its target in simulation.
+    PLANNED = "planned"
+    #: Refused before any solve: a request field is malformed or out of its range.
+    BAD_REQUEST = "bad_request"
+    #: Refused before any solve: the terrain names no profile of the params directory.
+    UNKNOWN_TERRAIN = "unknown_terrain"
+    #: Refused before any solve: the target is outside the terrain's reachable range.
+    OUT_OF_RANGE = "out_of_range"
+    #: Refused by a node already solving another request (the service never says this).
+    BUSY = "busy"
+    #: IPOPT's wall-clock limit, or the request's, ran out before a verified plan.
+    TIME_LIMIT = "time_limit"
+    #: IPOPT did not converge (iteration limit, infeasibility, restoration failure...).
+    SOLVER_FAILED = "solver_failed"
+    #: Converged, but the simulated hop misses its target (or a limit) after the corrections.
+    VERIFICATION_FAILED = "verification_failed"
+    #: The service failed on a valid request: a broken parameter file, or a bug.
+    INTERNAL_ERROR = "internal_error"
+
+    @property
+    def refused(self) -> bool:
+        """True when the request was turned down before any solve ran."""
+        return self in _REFUSALS
+
+
+_REFUSALS = frozenset(
+    {PlanStatus.BAD_REQUEST, PlanStatus.UNKNOWN_TERRAIN, PlanStatus.OUT_OF_RANGE,
+     PlanStatus.BUSY}
+)
+
+
+@dataclass
+class PlanOutcome:
+    """What a planning attempt produced (a plan only when its status is PLANNED)."""
+
+    status: PlanStatus
+    message: str
+    plan: Plan | None = None
+    solution: NLPSolution | None = None  # the last solve's, also when it failed
+    simulation: SimulationResult | None = None  # the last verification's
+    total_time_s: float = 0.0
+    solve_time_s: float = 0.0  # IPOPT time of all solves of this request
+    iterations: int = 0
+    corrections: int = 0
+    target_offset_m: float = 0.0  # NLP target minus the requested one (collocation error)
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """True when there is a verified plan."""
+        return self.status is PlanStatus.PLANNED
