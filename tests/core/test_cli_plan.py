@@ -27,6 +27,7 @@ def test_plan_json_and_plan_file_that_simulate_executes(cli, tmp_path):
                 "predicted_apex_height_m", "solve_time_s", "iterations", "solver_status"):
         assert key in summary
     assert summary["success"] is True and summary["terrain"] == "rigid"
+    assert summary["status"] == "planned"
     assert summary["target_apex_height_m"] == 0.05
     assert abs(summary["predicted_apex_height_m"] - 0.05) <= 0.002 * 0.05
     assert plot.stat().st_size > 10_000

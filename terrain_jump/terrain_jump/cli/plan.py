@@ -156,6 +156,7 @@ def run_plan(args: argparse.Namespace) -> int:
     plan = response.plan
     summary: dict[str, Any] = {
         "success": response.success,
+        "status": str(response.status),
         "message": response.message,
         "terrain": args.terrain,
         "target_apex_height_m": args.height,

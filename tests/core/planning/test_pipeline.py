@@ -1,0 +1,286 @@
+"""The planning pipeline stage by stage (initial guess, solve, verify, correct,
+package), the status of each way a plan can end, and of each kind of response the
+planning service gives.
+
+Verification is checked against the forward simulator run apart at its default,
+100 times tighter tolerance, and against the offset deliberately put into the NLP's
+target; correction is checked by re-solving and simulating again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from terrain_jump.params import load_model_params
+from terrain_jump.planning import nlp
+from terrain_jump.planning.outcome import PlanStatus
+from terrain_jump.planning.planner import (
+    LIMIT_BACKOFF,
+    MAX_CORRECTIONS,
+    VERIFY_TOLERANCE,
+    Aim,
+    CorrectionInput,
+    GuessInput,
+    Neighbour,
+    PackageInput,
+    SolveInput,
+    VerifyInput,
+    correct_aim,
+    initial_guess,
+    package_plan,
+    plan_jump,
+    solve_nlp,
+    verify_solution,
+)
+from terrain_jump.planning.request import PlanRequest, RequestError
+from terrain_jump.planning.service import PlanningService
+from terrain_jump.resources import default_params_dir
+from terrain_jump.simulation.simulator import simulate
+
+PARAMS_DIR = default_params_dir()
+TARGET_M = 0.05
+OFFSET_M = 0.003  # put into the NLP's target on purpose: the hop must miss by about this
+
+
+@pytest.fixture(scope="module")
+def rigid():
+    return load_model_params("rigid", PARAMS_DIR)
+
+
+@pytest.fixture(scope="module")
+def problem(rigid):
+    return nlp.get_nlp(rigid)
+
+
+@pytest.fixture(scope="module")
+def on_target(problem):
+    """A cold solve aimed at the target itself."""
+    return solve_nlp(SolveInput(problem, Aim(TARGET_M)))
+
+
+@pytest.fixture(scope="module")
+def offset(problem):
+    """A cold solve aimed OFFSET_M above the target."""
+    return solve_nlp(SolveInput(problem, Aim(TARGET_M + OFFSET_M)))
+
+
+def guess_of(solution):
+    return (solution.primal, solution.lam_x, solution.lam_g)
+
+
+# --- initial guess -------------------------------------------------------------------
+
+
+def test_without_a_neighbour_the_solve_starts_from_zeros(problem):
+    start = initial_guess(GuessInput(problem))
+    assert not start.warm and start.guess is None and start.source == ""
+    assert start.target_offset_m == 0.0 and not start.dropped
+
+
+def test_a_neighbour_of_the_same_nlp_is_kept_with_its_offset(problem, on_target):
+    neighbour = Neighbour(guess_of(on_target.solution), "cache:rigid:50.0mm", -0.0013)
+    start = initial_guess(GuessInput(problem, neighbour))
+    assert start.warm and start.guess is neighbour.guess
+    assert start.source == "cache:rigid:50.0mm" and start.target_offset_m == -0.0013
+
+
+def test_a_neighbour_of_another_node_count_is_dropped(rigid, problem):
+    other = solve_nlp(SolveInput(nlp.get_nlp(rigid, 11), Aim(TARGET_M))).solution
+    assert len(other.primal) != problem.n_vars
+    start = initial_guess(GuessInput(problem, Neighbour(guess_of(other), "plan-11", -0.002)))
+    assert start.dropped and not start.warm and start.guess is None
+    # its offset belongs to its own collocation error: dropped with it
+    assert start.source == "" and start.target_offset_m == 0.0
+
+
+# --- solve ---------------------------------------------------------------------------
+
+
+def test_a_converged_solve_meets_the_nlp_hop_condition(on_target, offset):
+    for solved, aim in ((on_target, TARGET_M), (offset, TARGET_M + OFFSET_M)):
+        assert solved.converged and solved.failure is None and solved.reason == ""
+        states = solved.solution.states
+        assert abs(states[2, -1] - states[2, 0] - aim) < 1e-6  # z_r(apex) - z_r(0)
+
+
+def test_a_solve_out_of_time_is_time_limit(rigid):
+    solved = solve_nlp(SolveInput(nlp.get_nlp(load_model_params("poppy_seeds", PARAMS_DIR)),
+                                  Aim(0.06), time_limit_s=1e-3))
+    assert solved.failure is PlanStatus.TIME_LIMIT and not solved.converged
+    assert solved.reason == ("IPOPT hit the time limit of 0.001 s "
+                             "(Maximum_WallTime_Exceeded)")
+
+
+def test_a_solve_out_of_iterations_is_solver_failed(problem):
+    solved = solve_nlp(SolveInput(problem, Aim(0.06), max_iter=3))
+    assert solved.failure is PlanStatus.SOLVER_FAILED
+    assert solved.reason == "IPOPT hit its iteration limit of 3 (Maximum_Iterations_Exceeded)"
+    assert solved.solution.iterations == 6  # 3, then 3 more with the fallback scaling
+
+
+# --- verify --------------------------------------------------------------------------
+
+
+def test_verify_reports_the_miss_of_a_deliberately_offset_target(rigid, on_target, offset):
+    exact = verify_solution(VerifyInput(rigid, on_target.solution, TARGET_M))
+    shifted = verify_solution(VerifyInput(rigid, offset.solution, TARGET_M))
+    # Aimed at the target, the hop misses by the trapezoidal rule's error (1-3 %).
+    assert 0.005 * TARGET_M < abs(exact.miss_m) < 0.04 * TARGET_M
+    # Aimed 3 mm higher, it misses by 3 mm more (up to that error's change over 3 mm).
+    assert abs(shifted.miss_m - exact.miss_m - OFFSET_M) < 0.15 * OFFSET_M
+    assert not shifted.passed and shifted.within_limits
+    assert shifted.miss_m == shifted.hop_height_m - TARGET_M
+    # The hop and peaks it reports are the simulator's, at a 100 times finer tolerance.
+    solution = offset.solution
+    command = package_plan(PackageInput(rigid, solution, TARGET_M)).command()
+    fine = simulate(rigid, command, saturate_current=False)
+    assert abs(shifted.hop_height_m - fine.hop_height_m) < 1e-6
+    during = fine.time_s <= solution.time_s[-1]
+    peak_force = np.abs(fine.motor_force_n[during]).max()
+    assert abs(shifted.force_excess - peak_force / rigid.limits.max_motor_force_n) < 1e-3
+
+
+# --- correct -------------------------------------------------------------------------
+
+
+def test_correct_moves_the_target_by_exactly_the_miss_and_the_re_solve_hits(
+    rigid, problem, offset
+):
+    aim = Aim(TARGET_M + OFFSET_M)
+    verification = verify_solution(VerifyInput(rigid, offset.solution, TARGET_M))
+    corrected = correct_aim(CorrectionInput(aim, verification))
+    assert corrected.nlp_target_m == aim.nlp_target_m - verification.miss_m
+    assert corrected.limit_scale == (1.0, 1.0)  # no limit was overshot
+    again = solve_nlp(SolveInput(problem, corrected, guess_of(offset.solution)))
+    assert again.converged
+    after = verify_solution(VerifyInput(rigid, again.solution, TARGET_M))
+    assert after.passed and abs(after.miss_m) <= VERIFY_TOLERANCE * TARGET_M
+
+
+def test_correct_tightens_each_overshot_limit_by_its_overshoot(rigid, offset):
+    verification = verify_solution(VerifyInput(rigid, offset.solution, TARGET_M))
+    over_force = dataclasses.replace(verification, force_excess=1.1)
+    corrected = correct_aim(CorrectionInput(Aim(0.05, (0.9, 0.8)), over_force))
+    assert corrected.limit_scale == (0.9 / 1.1 * LIMIT_BACKOFF, 0.8)
+    over_both = dataclasses.replace(verification, force_excess=1.05, stroke_excess=1.2)
+    corrected = correct_aim(CorrectionInput(Aim(0.05), over_both))
+    assert corrected.limit_scale == (1.0 / 1.05 * LIMIT_BACKOFF, 1.0 / 1.2 * LIMIT_BACKOFF)
+
+
+# --- package -------------------------------------------------------------------------
+
+
+def test_package_predicts_the_simulated_hop_and_carries_the_command(rigid, offset):
+    solution = offset.solution
+    verification = verify_solution(VerifyInput(rigid, solution, TARGET_M))
+    plan = package_plan(PackageInput(rigid, solution, TARGET_M, verification,
+                                     solve_time_s=0.25, iterations=42,
+                                     warm_start_from="cache:rigid:50.0mm"))
+    plan.validate()
+    assert plan.target_apex_height_m == TARGET_M
+    assert plan.predicted_apex_height_m == verification.hop_height_m
+    assert plan.iterations == 42 and plan.solve_time_s == 0.25
+    assert plan.warm_start_from == "cache:rigid:50.0mm" and plan.terrain == "rigid"
+    # Unverified, the prediction is the NLP's own hop (what it was aimed at).
+    unverified = package_plan(PackageInput(rigid, solution, TARGET_M))
+    assert abs(unverified.predicted_apex_height_m - (TARGET_M + OFFSET_M)) < 1e-6
+    # The plan's command passes through its samples, with their slopes.
+    z, zdot, _ = plan.command().evaluate(plan.time)
+    np.testing.assert_allclose(z, plan.z_d, atol=1e-15)
+    np.testing.assert_allclose(zdot, plan.zdot_d, atol=1e-12)
+
+
+# --- plan_jump: the status of each way a plan ends -------------------------------------
+
+
+def test_a_verified_plan_is_planned(rigid):
+    outcome = plan_jump(rigid, TARGET_M)
+    assert outcome.status is PlanStatus.PLANNED and outcome.success
+    assert outcome.message.startswith("planned 50.0 mm on rigid: predicted ")
+
+
+def test_plan_jump_statuses_of_the_time_and_iteration_limits(rigid):
+    poppy = load_model_params("poppy_seeds", PARAMS_DIR)
+    timed_out = plan_jump(poppy, 0.06, time_limit_s=1e-3)
+    assert timed_out.status is PlanStatus.TIME_LIMIT and not timed_out.success
+    out_of_iterations = plan_jump(rigid, 0.06, max_iter=3)
+    assert out_of_iterations.status is PlanStatus.SOLVER_FAILED
+    assert out_of_iterations.message == (
+        "no plan for 60.0 mm on rigid: IPOPT hit its iteration limit of 3 "
+        "(Maximum_Iterations_Exceeded)")
+    assert out_of_iterations.plan is None and out_of_iterations.iterations == 6
+
+
+def test_an_unreachable_target_is_refused_out_of_range(rigid):
+    outcome = plan_jump(rigid, 0.5, reachable=(0.005, 0.2))
+    assert outcome.status is PlanStatus.OUT_OF_RANGE and outcome.status.refused
+    assert outcome.solution is None and outcome.iterations == 0
+
+
+def test_a_plan_that_misses_after_every_correction_fails_verification(rigid):
+    # 5 nodes per phase: the trapezoid's error changes too fast with the target for
+    # the corrections to converge to 0.2 % of the hop.
+    outcome = plan_jump(rigid, 0.06, nodes_per_phase=5)
+    assert outcome.status is PlanStatus.VERIFICATION_FAILED and outcome.plan is None
+    assert outcome.corrections == MAX_CORRECTIONS
+    hop = outcome.simulation.hop_height_m
+    assert abs(hop - 0.06) > VERIFY_TOLERANCE * 0.06
+    assert f"reaches {hop * 1e3:.2f} mm in simulation after 3 corrections" in outcome.message
+
+
+def test_a_bad_argument_is_a_request_error_naming_it(rigid):
+    with pytest.raises(RequestError) as info:
+        plan_jump(rigid, 0.05, nodes_per_phase=4)
+    assert info.value.field == "nodes per phase" and info.value.status is PlanStatus.BAD_REQUEST
+
+
+# --- the service: the status of every kind of response ---------------------------------
+
+
+@pytest.fixture
+def service(tmp_path: Path) -> PlanningService:
+    params_dir = tmp_path / "params"
+    shutil.copytree(PARAMS_DIR, params_dir)
+    # A profile that is listed but cannot be loaded: the service's fault, not the client's.
+    (params_dir / "terrains" / "broken.yaml").write_text(
+        "terrain:\n  name: broken\n  model: quicksand\n  phase_schedule: [stance, flight]\n")
+    return PlanningService(params_dir=params_dir, default_terrain="rigid",
+                           cache_dir=tmp_path / "cache")
+
+
+def test_every_kind_of_response_has_its_status(service):
+    service.cache_for("rigid", 31).store_reachable(0.005, 0.2)
+    cases = [
+        (PlanRequest(0.05), PlanStatus.PLANNED, "planned 50.0 mm on rigid"),
+        (PlanRequest(float("nan")), PlanStatus.BAD_REQUEST, "target_apex_height must be"),
+        (PlanRequest(0.05, nodes_per_phase=3), PlanStatus.BAD_REQUEST, "nodes_per_phase"),
+        (PlanRequest(0.05, time_limit_s=-1.0), PlanStatus.BAD_REQUEST, "time_limit"),
+        (PlanRequest(0.05, "sand"), PlanStatus.UNKNOWN_TERRAIN, "unknown terrain 'sand'"),
+        (PlanRequest(0.3), PlanStatus.OUT_OF_RANGE, "outside the reachable range on rigid"),
+        (PlanRequest(0.06, "poppy_seeds", time_limit_s=1e-3), PlanStatus.TIME_LIMIT,
+         "no plan for 60.0 mm on poppy_seeds: IPOPT hit the time limit of 0.001 s"),
+        (PlanRequest(0.5, "rigid", 5), PlanStatus.SOLVER_FAILED,
+         "no plan for 500.0 mm on rigid: IPOPT did not converge"),
+        (PlanRequest(0.06, "rigid", 5), PlanStatus.VERIFICATION_FAILED,
+         "the plan for 60.0 mm on rigid reaches"),
+        (PlanRequest(0.05, "broken"), PlanStatus.INTERNAL_ERROR, "broken.yaml"),
+    ]
+    seen = set()
+    for request, status, words in cases:
+        response = service.plan(request)
+        assert response.status is status, (request, response.message)
+        assert words in response.message, (request, response.message)
+        assert response.success == (status is PlanStatus.PLANNED)
+        assert (response.plan is not None) == response.success
+        # Only a failure that the target itself may cause names the unknown range
+        # (the 5-node cache has none; the 31-node one was given one above).
+        hinted = "terrain-jump reach --terrain" in response.message
+        assert hinted == (request.nodes_per_phase == 5), response.message
+        seen.add(response.status)
+    # Every status but BUSY, which only a node answering for a busy service gives.
+    assert seen == set(PlanStatus) - {PlanStatus.BUSY}
