@@ -448,14 +448,9 @@ def plan_jump(
         if verification.passed:
             break
         if tally.corrections >= MAX_CORRECTIONS or verification.hop_height_m is None:
-            limits = params.limits
-            return tally.outcome(
-                PlanStatus.VERIFICATION_FAILED,
-                f"the plan for {what} reaches {(verification.hop_height_m or 0.0) * 1e3:.2f}"
-                f" mm in simulation after {tally.corrections} corrections"
-                f" (peak force {verification.force_excess * limits.max_motor_force_n:.1f} N, "
-                f"stroke {verification.stroke_excess * limits.max_actuator_stroke_m * 1e3:.1f}"
-                f" mm)", solved, verification)
+            return tally.outcome(PlanStatus.VERIFICATION_FAILED,
+                                 _missed(params, what, verification, tally.corrections),
+                                 solved, verification)
         aim = correct_aim(CorrectionInput(aim, verification))
         tally.corrections += 1
         s = solved.solution
@@ -471,12 +466,26 @@ def plan_jump(
         solve_time_s=tally.solve_time_s, iterations=tally.iterations,
         warm_start_from=begin.source if begin.warm else "",
     ))
+    return tally.outcome(PlanStatus.PLANNED, _planned(what, plan, tally, begin.warm), solved,
+                         verification, plan=plan,
+                         target_offset_m=aim.nlp_target_m - target_apex_height_m)
+
+
+def _missed(params: ModelParams, what: str, verification: Verification, corrections: int) -> str:
+    limits = params.limits
+    return (
+        f"the plan for {what} reaches {(verification.hop_height_m or 0.0) * 1e3:.2f} mm in "
+        f"simulation after {corrections} corrections"
+        f" (peak force {verification.force_excess * limits.max_motor_force_n:.1f} N, "
+        f"stroke {verification.stroke_excess * limits.max_actuator_stroke_m * 1e3:.1f} mm)"
+    )
+
+
+def _planned(what: str, plan: Plan, tally: _Tally, warm: bool) -> str:
     n = tally.corrections
     corrected = f", {n} correction{'s' if n != 1 else ''}" if n else ""
-    message = (
+    return (
         f"planned {what}: predicted {plan.predicted_apex_height_m * 1e3:.2f} mm, "
         f"{tally.iterations} iterations, {tally.solve_time_s * 1e3:.0f} ms "
-        f"({'warm' if begin.warm else 'cold'} start{corrected})"
+        f"({'warm' if warm else 'cold'} start{corrected})"
     )
-    return tally.outcome(PlanStatus.PLANNED, message, solved, verification, plan=plan,
-                         target_offset_m=aim.nlp_target_m - target_apex_height_m)
