@@ -17,8 +17,8 @@ from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, report_error
 from terrain_jump.errors import TerrainJumpError
 from terrain_jump.params import load_model_params
 from terrain_jump.plan import plan_summary, save_plan
-from terrain_jump.planning.request import OFFLINE_TIME_LIMIT_S
-from terrain_jump.planning.service import PlanningService, PlanRequest
+from terrain_jump.planning.request import OFFLINE_TIME_LIMIT_S, PlanRequest
+from terrain_jump.planning.service import PlanningService
 from terrain_jump.resources import default_params_dir
 
 PROG = "terrain-jump plan"
@@ -68,6 +68,7 @@ def run_plan(args: argparse.Namespace) -> int:
     plan = response.plan
     summary: dict[str, Any] = {
         "success": response.success,
+        "status": str(response.status),
         "message": response.message,
         "terrain": args.terrain,
         "target_apex_height_m": args.height,
@@ -78,11 +79,10 @@ def run_plan(args: argparse.Namespace) -> int:
     if plan is not None and args.out:
         save_plan(plan, args.out)
     if plan is not None and args.plot:
-        from terrain_jump.planning.planner import command_of_plan
         from terrain_jump.plots.plan import plot_plan
         from terrain_jump.simulation.simulator import simulate
 
-        sim = simulate(load_model_params(args.terrain, args.params_dir), command_of_plan(plan))
+        sim = simulate(load_model_params(args.terrain, args.params_dir), plan.command())
         plot_plan(plan, args.plot, simulation=sim)
         summary["plot"] = str(args.plot)
     if args.json:
