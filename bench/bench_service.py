@@ -98,11 +98,11 @@ def wait_for_prefill(log: Path, suite_down: threading.Event) -> float:
 def bench(args: argparse.Namespace, tmp: Path, domain: int, suite_down: threading.Event) -> dict:
     from rclpy.serialization import serialize_message
 
-    from terrain_jump.cli.call import PlanJumpClient
-    from terrain_jump.cli.demo import check_single_server
     from terrain_jump.planning.service import PlanningService, PlanRequest
     from terrain_jump.resources import default_params_dir
     from terrain_jump.ros import conversions
+    from terrain_jump.ros.clients import PlanJumpClient
+    from terrain_jump.ros.harness import check_single_server
 
     log = tmp / "logs" / "latest" / "planner_node.log"
     core = PlanningService(params_dir=default_params_dir(), cache_dir=tmp / "cache",
@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     from terrain_jump.suite import workspace
 
     workspace.ensure_ros_environment()  # re-executes this script when needed
-    from terrain_jump.cli.demo import SuiteError, free_domain_id, run_with_suite
+    from terrain_jump.ros.harness import SuiteError, free_domain_id, run_with_suite
 
     found, note = free_domain_id(None)
     if found is None:

@@ -32,8 +32,8 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from suite_support import Suite, start_suite, stop_suite  # noqa: E402
-from terrain_jump.cli.call import PlanJumpClient  # noqa: E402
 from terrain_jump.planning.planner import MAX_NODES, MAX_TARGET_M, MIN_NODES  # noqa: E402
+from terrain_jump.ros.clients import PlanJumpClient  # noqa: E402
 
 KNOWN_TERRAINS = ("poppy_seeds", "rigid")
 DEFAULT_TERRAIN = "poppy_seeds"  # params/planner_node.yaml

@@ -18,6 +18,10 @@ Parameters (all declared with ranges; see params/planner_node.yaml):
 ``default_time_limit_s``, ``cache_dir``, ``prefill_cache``. The three
 ``default_*`` may be changed at run time (``ros2 param set``); the others are
 read-only.
+
+The scaffolding every node shares (declaring the parameter table, refusing
+unknown keys of the params file, StartupError, ``main()``'s executor and exit
+codes) is :mod:`terrain_jump.ros.node`; this file is the planner's own glue.
 """
 
 from __future__ import annotations
@@ -30,19 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import rclpy
-import rclpy.logging
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.node import Node
 from terrain_msgs.msg import JumpPlan
 from terrain_msgs.srv import PlanJump
 
@@ -54,20 +47,10 @@ from terrain_jump.planning.request import (
     TIME_LIMIT_RANGE_S,
 )
 from terrain_jump.ros import conversions
+from terrain_jump.ros.node import ParameterSpec, StartupError, SuiteNode, run_node
 from terrain_jump.ros.qos import qos_profile
 
 NODE_NAME = "planner_node"
-
-
-
-def _console(name: str, text: str) -> None:
-    """An INFO line on stderr in rcutils' format, for when the context is shut
-    down (rclpy's SIGINT handler does that first) and logging to /rosout fails."""
-    print(f"[INFO] [{time.time():.9f}] [{name}]: {text}", file=sys.stderr, flush=True)
-
-
-class StartupError(RuntimeError):
-    """The node cannot start; the message says why and what to do."""
 
 
 @dataclass
@@ -76,96 +59,57 @@ class _Job:
     started: float  # time.monotonic()
 
 
-def _descriptor(
-    description: str,
-    type_: int,
-    *,
-    read_only: bool = False,
-    float_range: tuple[float, float] | None = None,
-    int_range: tuple[int, int] | None = None,
-) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description, type=type_, read_only=read_only)
-    if float_range is not None:
-        d.floating_point_range = [
-            FloatingPointRange(from_value=float_range[0], to_value=float_range[1], step=0.0)
-        ]
-    if int_range is not None:
-        d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
-    return d
-
-
-# name -> (default, descriptor). Ranges are enforced by rclpy on the YAML too.
-PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
-    "params_dir": (
+# Ranges are enforced by rclpy on the YAML too.
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "params_dir",
         "",
-        _descriptor(
-            "Directory with robot.yaml and terrains/*.yaml; empty: the repository's "
-            "params/ (terrain_jump.params.default_params_dir()).",
-            ParameterType.PARAMETER_STRING,
-            read_only=True,
-        ),
+        "Directory with robot.yaml and terrains/*.yaml; empty: the repository's "
+        "params/ (terrain_jump.params.default_params_dir()).",
+        read_only=True,
     ),
-    "default_terrain": (
+    ParameterSpec(
+        "default_terrain",
         "poppy_seeds",
-        _descriptor(
-            "Terrain profile (file name in <params_dir>/terrains/ without .yaml) used "
-            "when a request leaves `terrain` empty.",
-            ParameterType.PARAMETER_STRING,
-        ),
+        "Terrain profile (file name in <params_dir>/terrains/ without .yaml) used "
+        "when a request leaves `terrain` empty.",
     ),
-    "default_nodes_per_phase": (
+    ParameterSpec(
+        "default_nodes_per_phase",
         DEFAULT_NODES_PER_PHASE,
-        _descriptor(
-            "[-] Collocation nodes per phase when a request leaves nodes_per_phase 0 "
-            "(the paper uses 31).",
-            ParameterType.PARAMETER_INTEGER,
-            int_range=NODES_PER_PHASE_RANGE,
-        ),
+        "[-] Collocation nodes per phase when a request leaves nodes_per_phase 0 "
+        "(the paper uses 31).",
+        int_range=NODES_PER_PHASE_RANGE,
     ),
-    "default_time_limit_s": (
+    ParameterSpec(
+        "default_time_limit_s",
         DEFAULT_TIME_LIMIT_S,
-        _descriptor(
-            "[s] IPOPT wall-clock limit per solve when a request leaves time_limit 0.",
-            ParameterType.PARAMETER_DOUBLE,
-            float_range=TIME_LIMIT_RANGE_S,
-        ),
+        "[s] IPOPT wall-clock limit per solve when a request leaves time_limit 0.",
+        float_range=TIME_LIMIT_RANGE_S,
     ),
-    "cache_dir": (
+    ParameterSpec(
+        "cache_dir",
         "",
-        _descriptor(
-            "Solution cache directory (warm starts); empty: ~/.cache/terrain_jump.",
-            ParameterType.PARAMETER_STRING,
-            read_only=True,
-        ),
+        "Solution cache directory (warm starts); empty: ~/.cache/terrain_jump.",
+        read_only=True,
     ),
-    "prefill_cache": (
+    ParameterSpec(
+        "prefill_cache",
         False,
-        _descriptor(
-            "true: fill the solution cache in a background thread at start-up; "
-            "requests are served between its solves.",
-            ParameterType.PARAMETER_BOOL,
-            read_only=True,
-        ),
+        "true: fill the solution cache in a background thread at start-up; "
+        "requests are served between its solves.",
+        read_only=True,
     ),
-}
+)
 
 
-def _params_files_from_argv(argv: list[str]) -> list[str]:
-    """The --params-file arguments among the ROS arguments (for messages)."""
-    files = []
-    for i, arg in enumerate(argv[:-1]):
-        if arg == "--params-file":
-            files.append(argv[i + 1])
-    return files
-
-
-class PlannerNode(Node):
+class PlannerNode(SuiteNode):
     """ROS face of the core PlanningService. Raises StartupError if it cannot run."""
 
+    PARAMETERS = PARAMETERS  # the table above
+
     def __init__(self, *, node_name: str = NODE_NAME, argv: list[str] | None = None) -> None:
-        super().__init__(node_name)
-        self._argv = list(sys.argv if argv is None else argv)
-        self._declare_parameters()
+        super().__init__(node_name, argv=argv)  # declares PARAMETERS, refuses unknown keys
 
         self._state_lock = threading.Lock()  # guards _active
         self._active: _Job | None = None
@@ -198,21 +142,6 @@ class PlannerNode(Node):
         )
 
     # -- start-up ------------------------------------------------------------
-    def _declare_parameters(self) -> None:
-        for name, (default, descriptor) in PARAMETERS.items():
-            self.declare_parameter(name, default, descriptor)
-        # rclpy ignores keys of the params file that no one declares: a typo
-        # would silently fall back to the default. Refuse them instead.
-        overrides = getattr(self, "_parameter_overrides", {}) or {}
-        unknown = sorted(n for n in overrides if not self.has_parameter(n))
-        if unknown:
-            files = _params_files_from_argv(self._argv)
-            where = f" in {', '.join(files)}" if files else ""
-            raise StartupError(
-                f"unknown parameter(s) {', '.join(unknown)}{where} for node "
-                f"{self.get_name()!r}; it knows: {', '.join(PARAMETERS)}"
-            )
-
     def _make_planning_service(self) -> Any:
         try:
             from terrain_jump.planning.service import PlanningService
@@ -341,13 +270,7 @@ class PlannerNode(Node):
 
     # -- cache prefill -------------------------------------------------------
     def _prefill_progress(self, text: str) -> None:
-        self._log(f"prefill: {text}")
-
-    def _log(self, text: str) -> None:
-        if self.context.ok():
-            self.get_logger().info(text)
-        else:
-            _console(self.get_name(), text)
+        self.log_info(f"prefill: {text}")
 
     def _prefill_loop(self) -> None:
         log = self.get_logger()
@@ -360,7 +283,7 @@ class PlannerNode(Node):
             log.error(f"prefill: failed, stopped:\n{traceback.format_exc()}")
             return
         if not self._stopping.is_set():
-            self._log("prefill: done")
+            self.log_info("prefill: done")
 
     def stop(self) -> None:
         """Stop background work (the prefill) before the node is destroyed.
@@ -370,41 +293,13 @@ class PlannerNode(Node):
         """
         self._stopping.set()
         if self._prefill_thread is not None and self._prefill_thread.is_alive():
-            self._log("stopping: waiting for the prefill's current solve")
+            self.log_info("stopping: waiting for the prefill's current solve")
             self._prefill_thread.join(timeout=8.0)
 
 
 def main(args: list[str] | None = None) -> int:
     """Console entry point ``planner_node``; returns the exit code."""
-    rclpy.init(args=args)
-    logger = rclpy.logging.get_logger(NODE_NAME)
-    node: PlannerNode | None = None
-    executor = MultiThreadedExecutor(num_threads=4)
-    code = 0
-    try:
-        node = PlannerNode(argv=list(sys.argv if args is None else args))
-        executor.add_node(node)
-        executor.spin()
-    except StartupError as exc:
-        logger.fatal(f"cannot start: {exc}")
-        code = 1
-    except ParameterException as exc:
-        files = _params_files_from_argv(list(sys.argv if args is None else args))
-        where = f" (parameter files: {', '.join(files)})" if files else ""
-        logger.fatal(f"cannot start: bad parameter: {exc}{where}")
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-        executor.shutdown(timeout_sec=5.0)
-        if code == 0:
-            _console(NODE_NAME if node is None else node.get_name(), "stopped")
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(lambda argv: PlannerNode(argv=argv), NODE_NAME, args)
 
 
 if __name__ == "__main__":

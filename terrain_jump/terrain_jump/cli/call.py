@@ -12,244 +12,31 @@ Exit codes: 0 planned; 1 the planner answered ``success: false`` (the message
 says why: unreachable target, unknown terrain, busy, time limit...); 2 bad
 input, or no ``/plan_jump`` service answered within ``--timeout``.
 
-The module is also the suite's small client library (:class:`PlanJumpClient`),
-used by ``terrain-jump demo`` and ``bench/bench_service.py``. rclpy is
-imported only inside functions, after
-:func:`terrain_jump.suite.workspace.ensure_ros_environment`.
+The client itself (:class:`terrain_jump.ros.clients.PlanJumpClient`) is imported
+only when the subcommand runs, after
+:func:`terrain_jump.suite.workspace.ensure_ros_environment`: the rest of the
+CLI never loads rclpy.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
-import os
 import sys
-import threading
-import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from terrain_jump import topics
 from terrain_jump.cli.args import int_in_range, positive_float
-from terrain_jump.errors import TerrainJumpError
 from terrain_jump.plan import plan_summary
 from terrain_jump.planning.planner import MAX_NODES, MIN_NODES
-from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S
+
+if TYPE_CHECKING:
+    from terrain_jump.ros.clients import CallResult
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 PROG = "terrain-jump call plan"
 DEFAULT_TIMEOUT_S = 10.0
-#: Time a request may take on top of --timeout, in multiples of its IPOPT time
-#: limit: a plan can need a few solves (corrections, a cold retry after a warm
-#: start that led nowhere) plus their verification.
-SOLVES_PER_REQUEST = 4
-
-
-class NoServiceError(TerrainJumpError, RuntimeError):
-    """No /plan_jump service appeared, or it did not answer in time."""
-
-
-def domain_id(env: dict[str, str] | os._Environ[str] = os.environ) -> int:
-    """The ROS_DOMAIN_ID this process talks on (0 when unset, as ROS does)."""
-    text = env.get("ROS_DOMAIN_ID", "").strip()
-    try:
-        return int(text) if text else 0
-    except ValueError:
-        return 0
-
-
-def no_service_message(domain: int | None = None) -> str:
-    """What to say when nothing serves /plan_jump."""
-    domain = domain_id() if domain is None else domain
-    return (
-        f"no {topics.PLAN_JUMP_SERVICE} service on ROS_DOMAIN_ID={domain} "
-        f"(is `terrain-jump launch` running?)"
-    )
-
-
-@dataclass
-class CallResult:
-    """One answered request: the response, the plan and the client's timing."""
-
-    response: Any  # terrain_msgs.srv.PlanJump.Response
-    round_trip_s: float  # call_async to the response being available here
-
-    @property
-    def success(self) -> bool:
-        return bool(self.response.success)
-
-    @property
-    def message(self) -> str:
-        return str(self.response.message)
-
-    def plan(self) -> Any:
-        """The returned plan as a core :class:`terrain_jump.plan.Plan` (None on failure)."""
-        if not self.response.success:
-            return None
-        return jump_plan_to_plan(self.response.plan)
-
-
-def jump_plan_to_plan(msg: Any, *, validate: bool = True) -> Any:
-    """A ``terrain_msgs/msg/JumpPlan`` as a core Plan.
-
-    Uses the planner node's own conversion (``terrain_jump.ros.conversions``, in
-    the workspace), so the client and the node cannot disagree; falls back to
-    a field-by-field copy when that package is not importable.
-    """
-    try:  # (imported by name: the repo's planner_node/ dir would confuse mypy)
-        conversions = importlib.import_module("terrain_jump.ros.conversions")
-    except ImportError:
-        return _fallback_msg_to_plan(msg, validate=validate)
-    return conversions.msg_to_plan(msg, validate=validate)
-
-
-# (Plan field, JumpPlan field) where the names differ (units in the core names).
-_RENAMED = {
-    "target_apex_height_m": "target_apex_height",
-    "predicted_apex_height_m": "predicted_apex_height",
-    "liftoff_time_s": "liftoff_time",
-    "apex_time_s": "apex_time",
-    "solve_time_s": "solve_time",
-}
-
-
-def _fallback_msg_to_plan(msg: Any, *, validate: bool) -> Any:
-    import dataclasses
-
-    from terrain_jump.plan import Plan
-
-    kwargs: dict[str, Any] = {}
-    for f in dataclasses.fields(Plan):
-        if f.name == "stamp_unix_s":
-            kwargs[f.name] = msg.stamp.sec + msg.stamp.nanosec * 1e-9
-            continue
-        value = getattr(msg, _RENAMED.get(f.name, f.name))
-        if isinstance(value, (str, bool, int, float)):
-            kwargs[f.name] = value
-        else:  # sequences (array.array, lists of str)
-            kwargs[f.name] = list(value)
-    kwargs["iterations"] = int(kwargs["iterations"])
-    plan = Plan(**kwargs)
-    if validate:
-        plan.validate()
-    return plan
-
-
-class PlanJumpClient:
-    """A /plan_jump client node on its own rclpy Context (no signal handlers).
-
-    Safe to use from a worker thread (``terrain-jump demo`` runs the launcher
-    in the main thread). ``close()`` (or ``with``) shuts its context down.
-    """
-
-    def __init__(self, *, node_name: str = "terrain_jump_client", domain: int | None = None):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-
-        PlanJump = importlib.import_module("terrain_msgs.srv").PlanJump
-
-        self.domain = domain_id() if domain is None else domain
-        self.PlanJump = PlanJump
-        self._context = Context()
-        rclpy.init(
-            context=self._context, domain_id=self.domain,
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-        self._node = rclpy.create_node(node_name, context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
-        self._client = self._node.create_client(PlanJump, topics.PLAN_JUMP_SERVICE)
-        self._lock = threading.Lock()
-
-    def __enter__(self) -> PlanJumpClient:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def wait_for_service(
-        self, timeout_s: float, *, should_stop: Any = None, poll_s: float = 0.1
-    ) -> None:
-        """Wait until /plan_jump is served; NoServiceError after ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            if self._client.service_is_ready():
-                return
-            if should_stop is not None and should_stop():
-                raise NoServiceError("stopped while waiting for the service")
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise NoServiceError(no_service_message(self.domain))
-            self._executor.spin_once(timeout_sec=min(poll_s, left))
-
-    def count_servers(self, settle_s: float = 0.0) -> int:
-        """How many /plan_jump servers this client sees (after ``settle_s`` of discovery)."""
-        deadline = time.monotonic() + settle_s
-        while time.monotonic() < deadline:
-            self._executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(), 0)))
-        return int(self._node.count_services(topics.PLAN_JUMP_SERVICE))
-
-    def request(
-        self,
-        target_apex_height: float,
-        terrain: str = "",
-        *,
-        nodes_per_phase: int = 0,
-        cold_start: bool = False,
-        time_limit: float = 0.0,
-    ) -> Any:
-        """A PlanJump request (0 / empty fields: the node's defaults)."""
-        return self.PlanJump.Request(
-            target_apex_height=float(target_apex_height),
-            terrain=str(terrain),
-            nodes_per_phase=int(nodes_per_phase),
-            cold_start=bool(cold_start),
-            time_limit=float(time_limit),
-        )
-
-    def call(self, request: Any, timeout_s: float, *, should_stop: Any = None) -> CallResult:
-        """Send one request and wait for its answer; NoServiceError on time-out.
-
-        The round trip is measured from just before ``call_async`` to the
-        moment the executor has the response here.
-        """
-        with self._lock:
-            start = time.perf_counter()
-            future = self._client.call_async(request)
-            deadline = time.monotonic() + timeout_s
-            while not future.done():
-                left = deadline - time.monotonic()
-                if left <= 0 or (should_stop is not None and should_stop()):
-                    self._client.remove_pending_request(future)
-                    if left <= 0:
-                        raise NoServiceError(
-                            f"{topics.PLAN_JUMP_SERVICE} on ROS_DOMAIN_ID={self.domain} gave no "
-                            f"answer within {timeout_s:.1f} s (the planner may still be solving)"
-                        )
-                    raise NoServiceError("stopped while waiting for the answer")
-                self._executor.spin_once(timeout_sec=min(0.1, left))
-            elapsed = time.perf_counter() - start
-            return CallResult(future.result(), elapsed)
-
-    def close(self) -> None:
-        import rclpy
-
-        try:
-            self._executor.shutdown(timeout_sec=1.0)
-            self._node.destroy_node()
-        finally:
-            if self._context.ok():
-                rclpy.shutdown(context=self._context)
-
-
-def answer_timeout_s(timeout_s: float, time_limit_s: float) -> float:
-    """How long to wait for an answer once the service is there."""
-    limit = time_limit_s if time_limit_s > 0 else DEFAULT_TIME_LIMIT_S
-    return timeout_s + SOLVES_PER_REQUEST * limit
 
 
 # --- the subcommand ------------------------------------------------------------
@@ -304,8 +91,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     plan.add_argument("--timeout", type=positive_float, default=DEFAULT_TIMEOUT_S,
                       metavar="S",
                       help=f"seconds to wait for the service to appear (default "
-                           f"{DEFAULT_TIMEOUT_S:g}); the answer may take this plus "
-                           f"{SOLVES_PER_REQUEST} time limits")
+                           f"{DEFAULT_TIMEOUT_S:g}); the answer may take this plus a few "
+                           f"time limits (a request can need several solves)")
     plan.set_defaults(func=run_plan)
     call.set_defaults(func=lambda args: _no_service_given(call))
     return call
@@ -323,6 +110,8 @@ def _error(text: str) -> int:
 
 def summary_of(result: CallResult, request: Any, plan: Any) -> dict[str, Any]:
     """The JSON-ready figures of one call (``plan``: the returned core Plan, or None)."""
+    from terrain_jump.ros.clients import domain_id
+
     return {
         "success": result.success,
         "message": result.message,
@@ -372,6 +161,7 @@ def run_plan(args: argparse.Namespace) -> int:
         workspace.ensure_ros_environment()  # re-executes this process when needed
     except workspace.WorkspaceNotBuiltError as exc:
         return _error(str(exc))
+    from terrain_jump.ros.clients import NoServiceError, PlanJumpClient, answer_timeout_s
 
     try:
         client = PlanJumpClient()

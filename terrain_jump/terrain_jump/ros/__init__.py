@@ -1,7 +1,17 @@
 """The core's ROS 2 side: the only subpackage that imports rclpy or terrain_msgs.
 
 * :mod:`~terrain_jump.ros.conversions`: core types <-> terrain_msgs messages;
-* :mod:`~terrain_jump.ros.qos`: :mod:`terrain_jump.topics` QoS dictionaries -> QoSProfile.
+* :mod:`~terrain_jump.ros.qos`: :mod:`terrain_jump.topics` QoS dictionaries -> QoSProfile;
+* :mod:`~terrain_jump.ros.node`: what every node shares: a typed parameter table
+  declared up front (descriptions, ranges, unknown keys of the params file
+  refused), StartupError, the console fallback logger and ``run_node`` (the
+  body of a node's ``main()``: executor, exit codes, clean shutdown);
+* :mod:`~terrain_jump.ros.clients`: clients of the running suite on their own
+  Contexts (:class:`~terrain_jump.ros.clients.PlanJumpClient` for /plan_jump;
+  the /execute_jump action client joins it);
+* :mod:`~terrain_jump.ros.harness`: run a job against a sim suite of its own
+  (launcher in the main thread, job in a worker, clean stop) and pick a free
+  DDS domain; used by ``terrain-jump demo`` and ``bench/bench_service.py``.
 
 Nothing is imported here: ``import terrain_jump.ros`` stays cheap and ROS-free, and
 each module imports rclpy when it is itself imported (after
