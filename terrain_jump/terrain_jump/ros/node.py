@@ -96,7 +96,8 @@ class ParameterSpec:
         # bool is an int in Python, but a ROS bool has no range.
         if type(self.default) is not kind:
             raise ParameterSpecError(
-                f"{where}: {label} needs a {kind.__name__} default, got {self.default!r}"
+                f"{where}: {label} needs a default of type {kind.__name__}, got "
+                f"{self.default!r}"
             )
         low, high = bounds
         if not low <= high:
@@ -167,9 +168,12 @@ def declare_all(node: Node, specs: Sequence[ParameterSpec], argv: Sequence[str])
     silently fall back to the default. StartupError names the key(s), the
     parameter file(s) among ``argv`` and the parameters the node knows. An
     override out of range or of the wrong type raises rclpy's
-    ParameterException (run_node reports it with the files).
+    ParameterException (run_node reports it with the files); ParameterSpecError
+    when a name appears twice in ``specs``.
     """
-    for spec in specs:
+    # A name twice would surface as rclpy's ParameterAlreadyDeclaredException,
+    # which run_node would blame on the parameter files.
+    for spec in check_parameter_table(specs):
         node.declare_parameter(spec.name, spec.default, spec.descriptor())
     overrides = getattr(node, "_parameter_overrides", {}) or {}
     unknown = sorted(n for n in overrides if not node.has_parameter(n))
