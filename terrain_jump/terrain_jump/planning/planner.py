@@ -38,9 +38,6 @@ from terrain_jump.planning import nlp
 from terrain_jump.planning.outcome import PlanOutcome, PlanStatus
 from terrain_jump.planning.request import (
     DEFAULT_TIME_LIMIT_S,
-    MAX_NODES,
-    MAX_TARGET_M,
-    MIN_NODES,
     check_nodes,
     check_target,
     check_time_limit,
@@ -48,9 +45,6 @@ from terrain_jump.planning.request import (
 from terrain_jump.simulation.simulator import SimulationResult, simulate
 
 __all__ = [
-    "MAX_NODES",
-    "MAX_TARGET_M",
-    "MIN_NODES",
     "Aim",
     "CorrectionInput",
     "GuessInput",

@@ -31,6 +31,10 @@ OFFLINE_TIME_LIMIT_S = 5.0
 #: one-solve planner for long. (A request's own limit need only be > 0 and finite: a
 #: client may ask for a tiny one, or wait long for a hard target.)
 TIME_LIMIT_RANGE_S = (0.01, 60.0)
+#: How long a client waits for an answer, in multiples of the request's IPOPT time limit
+#: (on top of the wait for the service): a plan can need a few solves (corrections, a
+#: cold retry after a warm start that led nowhere) plus their verification.
+SOLVES_PER_REQUEST = 4
 #: Highest accepted target [m]: a sanity bound (a hop of this robot is centimetres).
 MAX_TARGET_M = 10.0
 
