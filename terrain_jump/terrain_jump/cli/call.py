@@ -28,13 +28,13 @@ from typing import TYPE_CHECKING, Any
 
 from terrain_jump import topics
 from terrain_jump.cli.args import int_in_range, positive_float
+from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, EXIT_USAGE, report_error
 from terrain_jump.plan import plan_summary
 from terrain_jump.planning.request import MAX_NODES, MIN_NODES, SOLVES_PER_REQUEST
 
 if TYPE_CHECKING:
     from terrain_jump.ros.clients import CallResult
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 PROG = "terrain-jump call plan"
 DEFAULT_TIMEOUT_S = 10.0
 
@@ -105,8 +105,7 @@ def _no_service_given(parser: argparse.ArgumentParser) -> int:
 
 
 def _error(text: str) -> int:
-    print(f"{PROG}: error: {text}", file=sys.stderr)
-    return EXIT_USAGE
+    return report_error(PROG, text)
 
 
 def summary_of(result: CallResult, request: Any, plan: Any) -> dict[str, Any]:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 import threading
 import time
@@ -34,8 +33,8 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump.cli.args import positive_float
+from terrain_jump.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, report_error
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 PROG = "terrain-jump demo"
 TERRAINS = ("poppy_seeds", "rigid")
 
@@ -93,6 +92,24 @@ def _domain(text: str) -> int:
     return value
 
 
+DESCRIPTION = """\
+The suite end to end, with real results only:
+
+  1. starts the sim suite (what `terrain-jump launch` runs) on a DDS domain of
+     its own, logging to a new directory;
+  2. asks the running planner over DDS (/plan_jump) for the same apex height on
+     poppy seeds and on rigid ground;
+  3. stops the suite (as Ctrl-C would);
+  4. simulates each plan on its own terrain, and the rigid-ground plan also on
+     poppy seeds (the paper's control group: a plan that ignores the terrain
+     falls short);
+  5. prints a table (target, predicted, simulated hop, error, solve time) and
+     writes the plans and plots to --out-dir.
+
+Ctrl-C stops the suite and the demo (exit 130). Exit code: 0 done, 1 a plan
+failed or the suite did not come up, 2 bad input."""
+
+
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``demo`` subcommand."""
     from terrain_jump.resources import repo_root
@@ -100,7 +117,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(
         "demo",
         help="the main job end to end: launch the suite, plan over DDS, simulate, plot",
-        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+        description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--height", type=positive_float, default=0.06, metavar="METRES",
@@ -132,8 +149,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _error(text: str) -> int:
-    print(f"{PROG}: error: {text}", file=sys.stderr)
-    return EXIT_USAGE
+    return report_error(PROG, text)
 
 
 def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Event], list[Asked]]:
