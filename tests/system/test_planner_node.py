@@ -1,5 +1,6 @@
-"""The planner node: Plan <-> JumpPlan conversion, QoS, start-up checks, and
-the real /plan_jump service and latched /jump_plan topic over localhost DDS.
+"""The planner node as a process: start-up checks, and the real /plan_jump service
+and latched /jump_plan topic over localhost DDS (conversions and QoS:
+tests/nodes/test_conversions.py).
 
 The service tests start the whole sim suite with `.venv/bin/terrain-jump
 launch` (nothing sourced) and talk to it from this process with rclpy on an
@@ -8,7 +9,6 @@ isolated Context and this run's ROS_DOMAIN_ID.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import signal
@@ -21,16 +21,12 @@ from pathlib import Path
 import pytest
 
 from terrain_jump import topics
-from terrain_jump.errors import PlanFileError
-from terrain_jump.plan import Plan
 
 rclpy = pytest.importorskip("rclpy")
 terrain_msgs = pytest.importorskip("terrain_msgs.msg")
 
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy  # noqa: E402
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from terrain_msgs.msg import JumpPlan  # noqa: E402
 from terrain_msgs.srv import PlanJump  # noqa: E402
 
@@ -38,111 +34,11 @@ from suite_support import Suite, bare_env, start_suite, stop_suite  # noqa: E402
 from terrain_jump.ros import conversions  # noqa: E402
 from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def domain_id() -> int:
     return int(os.environ.get("ROS_DOMAIN_ID") or 100 + os.getpid() % 100)
-
-
-def sample_plan(n: int = 7) -> Plan:
-    t = [0.01 * k for k in range(n)]
-    return Plan(
-        id="poppy_seeds-0.060-31-abc123",
-        terrain="poppy_seeds",
-        target_apex_height_m=0.06,
-        predicted_apex_height_m=0.0601,
-        time=t,
-        z_d=[0.001 * k for k in range(n)],
-        zdot_d=[0.1] * n,
-        phase_names=["hold", "penetration", "flight"],
-        phase_start_index=[0, 2, 5],
-        liftoff_time_s=0.05,
-        apex_time_s=0.06,
-        z_m=[0.002 * k for k in range(n)],
-        z_r=[0.003 * k for k in range(n)],
-        z_f=[-0.001 * k for k in range(n)],
-        zdot_m=[0.2] * n,
-        zdot_r=[0.3] * n,
-        zdot_f=[-0.1] * n,
-        motor_force=[40.0 - k for k in range(n)],
-        ground_force=[5.0 + k for k in range(n)],
-        solver_status="Solve_Succeeded",
-        iterations=42,
-        solve_time_s=0.75,
-        constraint_violation=1e-9,
-        objective=1.39,
-        warm_start_from="poppy_seeds-0.055-31-def456",
-        stamp_unix_s=1_765_000_000.123456789,
-        parameters_yaml="robot: {}\n",
-    )
-
-
-# --- conversions -------------------------------------------------------------
-
-
-def test_the_conversion_table_covers_every_field_of_both_types() -> None:
-    plan_fields = {f.name for f in dataclasses.fields(Plan)}
-    msg_fields = set(JumpPlan.get_fields_and_field_types())
-    arrays = (
-        conversions.FLOAT_ARRAY_FIELDS
-        + conversions.INT_ARRAY_FIELDS
-        + conversions.STRING_ARRAY_FIELDS
-    )
-    core_side = {c for c, _ in conversions.SCALAR_FIELDS} | set(arrays)
-    ros_side = {r for _, r in conversions.SCALAR_FIELDS} | set(arrays)
-    assert core_side | {conversions.STAMP_FIELD[0]} == plan_fields
-    assert ros_side | {conversions.STAMP_FIELD[1]} == msg_fields
-
-
-def test_plan_round_trips_through_a_serialized_jump_plan() -> None:
-    plan = sample_plan()
-    msg = conversions.plan_to_msg(plan)
-    assert msg.target_apex_height == 0.06 and msg.iterations == 42
-    assert list(msg.phase_start_index) == [0, 2, 5]
-    assert msg.stamp.sec == 1_765_000_000 and abs(msg.stamp.nanosec - 123_456_789) <= 1000
-    wire = serialize_message(msg)
-    back = conversions.msg_to_plan(deserialize_message(wire, JumpPlan))
-    for f in dataclasses.fields(Plan):
-        a, b = getattr(plan, f.name), getattr(back, f.name)
-        if f.name == "stamp_unix_s":
-            assert math.isclose(a, b, abs_tol=1e-6)
-        else:
-            assert a == b, f.name
-
-
-def test_a_broken_message_is_refused_unless_validation_is_off() -> None:
-    msg = conversions.plan_to_msg(sample_plan())
-    msg.z_d = [0.0]  # one sample, time has seven
-    with pytest.raises(PlanFileError, match="'z_d' has 1 samples"):
-        conversions.msg_to_plan(msg)
-    assert conversions.msg_to_plan(msg, validate=False).z_d == [0.0]
-
-
-def test_stamp_conversion_edges() -> None:
-    assert conversions.unix_to_time(0.0).sec == 0
-    t = conversions.unix_to_time(2.9999999999)
-    assert (t.sec, t.nanosec) == (3, 0)
-    with pytest.raises(ValueError):
-        conversions.unix_to_time(float("nan"))
-
-
-def test_failure_response_carries_an_empty_plan() -> None:
-    r = conversions.plan_response(False, "target above the reachable 0.08 m", None)
-    assert not r.success and r.message.startswith("target above")
-    assert len(r.plan.time) == 0 and r.plan.id == ""
-
-
-def test_latched_plan_qos_is_reliable_transient_local_keep_last_1() -> None:
-    q = qos_profile(topics.JUMP_PLAN_QOS)
-    assert q.reliability == ReliabilityPolicy.RELIABLE
-    assert q.durability == DurabilityPolicy.TRANSIENT_LOCAL
-    assert q.history == HistoryPolicy.KEEP_LAST and q.depth == 1
-    with pytest.raises(ValueError, match="unknown QoS value 'sometimes'"):
-        qos_profile({"reliability": "sometimes"})
-    for ep in topics.ENDPOINTS:
-        if ep.qos is not None:
-            qos_profile(ep.qos)
 
 
 # --- start-up checks (real node process) -----------------------------------------

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 
 
 def _run_pytest(tmp_path: Path, *, ci: bool) -> subprocess.CompletedProcess[str]:
@@ -25,7 +25,7 @@ def _run_pytest(tmp_path: Path, *, ci: bool) -> subprocess.CompletedProcess[str]
         env["CI"] = "true"
     return subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-         str(TESTS / "test_msgs.py"), "-k", "roundtrip or round_trip or JumpPlan"],
+         str(TESTS / "nodes" / "test_msgs.py"), "-k", "roundtrip or round_trip or JumpPlan"],
         capture_output=True, text=True, env=env, cwd=TESTS.parent, timeout=120,
     )
 

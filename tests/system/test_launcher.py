@@ -1,6 +1,6 @@
 """terrain-jump launch: profiles, input checks, and real node processes.
 
-The supervision tests run real rclpy nodes (tests/nodes/idle_node.py) under
+The supervision tests run real rclpy nodes (tests/system/helpers/idle_node.py) under
 the launcher in a separate process, over localhost DDS on this run's domain,
 and check what a person would see: start-up lines, a clean stop on SIGINT,
 the report of a node that crashed or was killed, escalation to SIGTERM, and
@@ -25,8 +25,8 @@ from suite_support import bare_env  # noqa: E402
 from terrain_jump.suite import launcher, profiles
 from terrain_jump.suite.profiles import NodeSpec, Profile, ProfileError, get_profile
 
-REPO = Path(__file__).resolve().parents[1]
-NODES = Path(__file__).resolve().parent / "nodes"
+REPO = Path(__file__).resolve().parents[2]
+NODES = Path(__file__).resolve().parent / "helpers"
 RUN_LAUNCHER = NODES / "run_launcher.py"
 TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
 
@@ -72,7 +72,7 @@ def test_unknown_profile_names_the_known_ones() -> None:
 
 
 # The ros2 launch file (terrain_bringup/launch/suite.launch.py) reads these
-# profiles itself: tests/test_bringup.py checks that it does and lists no node.
+# profiles itself: tests/system/test_bringup.py checks that it does and lists no node.
 
 
 def test_every_node_params_file_is_installed_by_its_package() -> None:
@@ -180,7 +180,7 @@ def test_exit_descriptions() -> None:
 
 
 class LauncherProcess:
-    """tests/nodes/run_launcher.py in its own process, its output collected."""
+    """tests/system/helpers/run_launcher.py in its own process, its output collected."""
 
     def __init__(self, run_dir: Path, nodes: list[str], sigint_timeout_s: float = 10.0) -> None:
         self.run_dir = run_dir

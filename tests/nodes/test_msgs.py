@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from suite_support import bare_env  # noqa: E402
 from terrain_jump.suite import workspace
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SRC = REPO / "terrain_msgs"
 KINDS = {"msg": ".msg", "srv": ".srv", "action": ".action"}
 

@@ -26,7 +26,7 @@ from terrain_jump.errors import ResourceError
 from terrain_jump.suite import launcher, workspace
 from terrain_jump.suite.profiles import PROFILES, get_profile
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BRINGUP = REPO / "terrain_bringup"
 LAUNCH_FILE = BRINGUP / "launch" / "suite.launch.py"
 OLD_LAUNCH_FILE = REPO / "planner_node" / "launch" / "suite.launch.py"

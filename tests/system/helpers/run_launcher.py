@@ -1,7 +1,7 @@
-"""Run terrain_jump.suite.launcher.Launcher on test nodes (tests/test_launcher.py).
+"""Run terrain_jump.suite.launcher.Launcher on test nodes (tests/system/test_launcher.py).
 
 usage: run_launcher.py RUN_DIR SIGINT_TIMEOUT_S NAME:PARAMS_FILE[:ros-arg...] ...
-Each node is tests/nodes/idle_node.py run by this Python; extra ROS arguments
+Each node is tests/system/helpers/idle_node.py run by this Python; extra ROS arguments
 (``-p name:=value``) may follow its params file.
 """
 

@@ -23,7 +23,7 @@ from terrain_jump.params import load_model_params
 from terrain_jump.plan import Plan, save_plan
 from terrain_jump.simulation.simulator import simulate
 
-PACKAGE_ROOT = Path(__file__).resolve().parents[2] / "terrain_jump"
+PACKAGE_ROOT = Path(__file__).resolve().parents[3] / "terrain_jump"
 SINE = "sine:amplitude=20mm,frequency=10,cycles=1"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
