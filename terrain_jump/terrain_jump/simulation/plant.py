@@ -47,7 +47,10 @@ cheap per call; a longer advance goes in chunks of at most
 outputs). Either way the guards are checked at least every
 ``MAX_CHUNK_S / GRID_POINTS`` (0.31 ms). Integrators are built on first use
 per parameter set, phase, tolerances and size, and cached
-(:func:`clear_integrator_cache`).
+(:func:`clear_integrator_cache`). The integrator restarts at every call, and
+each restart adds its own local error: stepped at 3 kHz, a jump agrees with
+the whole-command run to ~0.1 um in hop height and ~1 us in event times
+(the whole run is within ~3e-9 of the truth), at 80-100 us per step.
 """
 
 from __future__ import annotations
