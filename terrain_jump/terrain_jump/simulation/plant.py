@@ -633,9 +633,13 @@ class Plant:
         Raises :class:`SimulationError` for a t_s before the current time or
         not finite, on a halted plant or a solver failure;
         :class:`CommandUnderrunError` for a t_s past the command received so
-        far (unless finished). Refusals leave the plant unchanged.
+        far (unless finished). Refusals leave the plant unchanged; after a
+        solver failure it stays where its last good integrator call ended.
         """
-        t_target = float(t_s)
+        try:
+            t_target = float(t_s)
+        except (TypeError, ValueError):
+            raise SimulationError(f"advance_to: the time must be a number, got {t_s!r}") from None
         if not math.isfinite(t_target):
             raise SimulationError(f"advance_to: the time must be finite, got {t_s!r}")
         if t_target < self._t:
