@@ -10,8 +10,10 @@ switches, as parameters:
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -46,9 +48,20 @@ def main() -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     node.get_logger().info(f"exiting with code {code}")
+    # rclpy's teardown has been seen to hang for seconds on a loaded 2-core machine
+    # after the context was shut down by a signal; this helper stands in for a node
+    # in the launcher's tests, so it bounds the teardown instead of waiting on it.
+    teardown = threading.Thread(target=_teardown, args=(node,), daemon=True)
+    teardown.start()
+    teardown.join(timeout=3.0)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _teardown(node: Node) -> None:
     node.destroy_node()
     rclpy.try_shutdown()
-    return code
 
 
 if __name__ == "__main__":
