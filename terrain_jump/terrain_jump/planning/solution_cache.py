@@ -9,17 +9,25 @@ stale solution)::
         reachable.json         {"low_m": ..., "high_m": ...}
 
 Files are written atomically (temporary file, then rename), so a crash or a
-concurrent reader never sees half a file; a file that fails to load is
-ignored and removed.
+concurrent reader never sees half a file. Every entry is checked when read (a
+readable archive, finite values, the shapes of this NLP, a finite objective
+>= 0): a bad one is moved aside as ``<name>.bad-<timestamp>`` with a
+:class:`CacheWarning` naming it, and its target is solved as if it were absent.
+A cache that cannot be written (a read-only directory, a path naming a file)
+is reported once per directory and planning goes on without it.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import re
 import threading
+import time
+import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +36,16 @@ from terrain_jump.files import atomic_write
 from terrain_jump.params import ModelParams
 
 _TARGET_FILE = re.compile(r"^target_(\d+\.\d{5})\.npz$")
+# The NLP's structure string ends in -v<variables>-g<constraints> (JumpNLP.structure).
+_STRUCTURE_SIZES = re.compile(r"-v(\d+)-g(\d+)$")
+# A reachable range outside (0, this] is no range of a hopper (its hops are centimetres).
+MAX_REACHABLE_M = 10.0
+# What reading an archive can raise when the file is truncated, empty or not an archive.
+_READ_ERRORS = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile)
+
+
+class CacheWarning(UserWarning):
+    """A cache entry that was bad (moved aside) or a cache that cannot be written."""
 
 Guess = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -69,6 +87,83 @@ class SolutionCache:
         )
         self._lock = threading.Lock()
         self._targets: list[float] | None = None
+        sizes = _STRUCTURE_SIZES.search(structure)
+        # (variables, constraints) an entry must have; None: only consistency is checked.
+        self._sizes = (int(sizes.group(1)), int(sizes.group(2))) if sizes else None
+        self._write_failed = False
+
+    def _entry_problem(self, data: object) -> str | None:
+        """What is wrong with a loaded entry (an ``np.load`` archive), or None."""
+        try:
+            arrays = {k: np.asarray(data[k]) for k in  # type: ignore[index]
+                      ("primal", "lam_x", "lam_g", "objective")}
+            offset = np.asarray(data["target_offset"]) if (  # type: ignore[index]
+                "target_offset" in data) else np.array(0.0)  # type: ignore[operator]
+        except _READ_ERRORS as exc:
+            return f"unreadable ({type(exc).__name__}: {exc})"
+        for name, value in (*arrays.items(), ("target_offset", offset)):
+            if not np.issubdtype(value.dtype, np.floating) and not np.issubdtype(
+                    value.dtype, np.integer):
+                return f"{name!r} is not numeric ({value.dtype})"
+            if not np.all(np.isfinite(value)):
+                return f"{name!r} holds NaN or infinite values"
+        primal, lam_x, lam_g = arrays["primal"], arrays["lam_x"], arrays["lam_g"]
+        if primal.ndim != 1 or lam_x.shape != primal.shape or lam_g.ndim != 1:
+            return (f"inconsistent shapes: primal {primal.shape}, lam_x {lam_x.shape}, "
+                    f"lam_g {lam_g.shape}")
+        if self._sizes is not None and (primal.size, lam_g.size) != self._sizes:
+            return (f"{primal.size} variables and {lam_g.size} constraints, this NLP has "
+                    f"{self._sizes[0]} and {self._sizes[1]}")
+        if arrays["objective"].size != 1 or offset.size != 1:
+            return "the objective or the target offset is not one number"
+        if float(arrays["objective"]) < 0.0:  # an integral of a square
+            return f"negative objective {float(arrays['objective'])!r}"
+        if abs(float(offset)) > MAX_REACHABLE_M:
+            return f"implausible target offset {float(offset)!r} m"
+        return None
+
+    def _move_aside(self, path: Path, reason: str) -> None:
+        """Rename a bad file to ``<name>.bad-<timestamp>`` (kept for a post-mortem) and warn."""
+        aside = path.with_name(f"{path.name}.bad-{time.strftime('%Y%m%dT%H%M%S')}")
+        try:
+            os.replace(path, aside)
+            where = f"moved aside to {aside.name}"
+        except OSError as exc:  # a read-only cache: ignore the entry, leave the file
+            where = f"ignored (cannot move it aside: {exc.strerror})"
+        warnings.warn(f"bad cache entry {path}: {reason}; {where}", CacheWarning, stacklevel=3)
+
+    def _load_entry(self, path: Path) -> tuple[Guess, float, float] | None:
+        """(guess, objective, target offset) of a valid entry; a bad one is moved aside."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                problem = self._entry_problem(data)
+                if problem is None:
+                    guess = (np.asarray(data["primal"], dtype=float).copy(),
+                             np.asarray(data["lam_x"], dtype=float).copy(),
+                             np.asarray(data["lam_g"], dtype=float).copy())
+                    offset = float(data["target_offset"]) if "target_offset" in data else 0.0
+                    return guess, float(data["objective"]), offset
+        except FileNotFoundError:
+            return None  # removed by another process since the index was read
+        except _READ_ERRORS as exc:
+            problem = f"unreadable ({type(exc).__name__}: {exc})"
+        self._move_aside(path, problem)
+        return None
+
+    def _write(self, path: Path, write: object) -> bool:
+        """Write a file of the cache atomically; a cache that cannot be written is
+        reported once (a :class:`CacheWarning`) and then left alone."""
+        if self._write_failed:
+            return False
+        try:
+            atomic_write(path, write, make_dirs=True)  # type: ignore[arg-type]
+            return True
+        except OSError as exc:
+            self._write_failed = True
+            warnings.warn(f"the solution cache {self.directory} cannot be written "
+                          f"({exc.strerror or exc}); planning goes on without storing "
+                          f"solutions", CacheWarning, stacklevel=3)
+            return False
 
     def _index(self) -> list[float]:
         if self._targets is None:
@@ -97,20 +192,22 @@ class SolutionCache:
         key = round(target_m, 5)
         with self._lock:
             existing = self._path(key)
+            if not (self._sizes is None or (len(primal), len(lam_g)) == self._sizes) or not (
+                    all(np.all(np.isfinite(v)) for v in guess) and math.isfinite(objective)
+                    and objective >= 0.0 and math.isfinite(target_offset_m)):
+                return  # never store what the next read would refuse
             if existing.exists():
-                try:
-                    with np.load(existing) as old:
-                        if float(old["objective"]) <= objective:
-                            return
-                except (OSError, ValueError, KeyError):
-                    pass
+                old = self._load_entry(existing)
+                if old is not None and old[1] <= objective:
+                    return
 
             def write(fh: object) -> None:
                 np.savez(fh, primal=primal, lam_x=lam_x, lam_g=lam_g,  # type: ignore[arg-type]
                          objective=np.array(objective),
                          target_offset=np.array(target_offset_m))
 
-            atomic_write(existing, write, make_dirs=True)
+            if not self._write(existing, write):
+                return
             index = self._index()
             if key not in index:
                 index.append(key)
@@ -121,28 +218,51 @@ class SolutionCache:
         with self._lock:
             candidates = sorted(self._index(), key=lambda t: abs(t - target_m))
             for key in candidates:
-                path = self._path(key)
-                try:
-                    with np.load(path) as data:
-                        guess = (data["primal"].copy(), data["lam_x"].copy(),
-                                 data["lam_g"].copy())
-                        offset = float(data["target_offset"]) if "target_offset" in data else 0.0
-                        return CachedSolution(key, guess, offset)
-                except (OSError, ValueError, KeyError):
-                    path.unlink(missing_ok=True)  # unreadable: forget it
-                    self._index().remove(key)
+                entry = self._load_entry(self._path(key))
+                if entry is not None:
+                    return CachedSolution(key, entry[0], entry[2])
+                self._index().remove(key)  # bad or gone: its target is solved afresh
             return None
 
     def load_reachable(self) -> tuple[float, float] | None:
         """The cached reachable range (low, high) [m], if known."""
         path = self.directory / "reachable.json"
+        problem: str | None
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-            return float(data["low_m"]), float(data["high_m"])
-        except (OSError, ValueError, KeyError, TypeError):
-            return None
+            text = path.read_bytes().decode("utf-8")
+        except (FileNotFoundError, NotADirectoryError):
+            return None  # not found yet (or the cache directory is no directory)
+        except (OSError, UnicodeDecodeError) as exc:
+            problem = f"unreadable ({type(exc).__name__})"
+        else:
+            try:
+                data = json.loads(text)
+                low, high = data["low_m"], data["high_m"]
+                problem = _range_problem(low, high)
+            except (ValueError, KeyError, TypeError) as exc:
+                problem = f"not a range ({type(exc).__name__}: {exc})"
+            if problem is None:
+                return float(low), float(high)
+        with self._lock:
+            self._move_aside(path, problem)
+        return None
 
     def store_reachable(self, low_m: float, high_m: float) -> None:
-        """Cache the reachable range."""
+        """Cache the reachable range (one that :meth:`load_reachable` would refuse is not kept)."""
+        if _range_problem(low_m, high_m) is not None:
+            return
         text = json.dumps({"low_m": low_m, "high_m": high_m}).encode()
-        atomic_write(self.directory / "reachable.json", lambda fh: fh.write(text), make_dirs=True)
+        with self._lock:
+            self._write(self.directory / "reachable.json", lambda fh: fh.write(text))
+
+
+def _range_problem(low: object, high: object) -> str | None:
+    """What is wrong with a reachable range (low, high) [m], or None."""
+    for value in (low, high):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"not numbers: {low!r} to {high!r}"
+    if not (math.isfinite(low) and math.isfinite(high)):  # type: ignore[arg-type]
+        return f"not finite: {low!r} to {high!r}"
+    if not 0.0 < low <= high <= MAX_REACHABLE_M:  # type: ignore[operator]
+        return f"not a range in (0, {MAX_REACHABLE_M:g}] m: {low!r} to {high!r}"
+    return None
