@@ -286,13 +286,18 @@ class ModelParams:
 
 def _read_yaml(path: Path) -> dict[str, Any]:
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
-        raise ParameterError(f"{path}: cannot read parameter file: {exc.strerror}") from None
+        raise ParameterError(
+            f"{path}: cannot read parameter file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:  # named by position, never echoed (the bytes may be binary)
+        raise ParameterError(
+            f"{path}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset "
+            f"{exc.start}); parameter files are UTF-8 YAML") from None
     try:
         data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML: {exc}") from None
+    except yaml.YAMLError as exc:  # PyYAML words it over several lines: one line here
+        raise ParameterError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
         raise ParameterError(f"{path}: expected a mapping at the top level")
     return data

@@ -20,6 +20,14 @@ from terrain_jump.files import atomic_write_text
 
 PLAN_FILE_FORMAT = "terrain_jump.plan/1"
 
+# Sane sizes (a jump lasts a fraction of a second, a plan has ~100 samples): beyond
+# these, executing or simulating a plan would take minutes or gigabytes.
+MAX_PLAN_SAMPLES = 100_000
+MAX_PLAN_DURATION_S = 10.0
+MAX_PLAN_FILE_BYTES = 64 * 1024 * 1024
+# |z_d| of any plan of this robot is centimetres (the stroke limit is < 1 m).
+MAX_COMMAND_M = 1.0
+
 # Per-node arrays, all the same length as `time`.
 NODE_ARRAYS: tuple[str, ...] = (
     "time",
@@ -74,10 +82,14 @@ class Plan:
     parameters_yaml: str = ""
 
     def validate(self) -> None:
-        """Raise PlanFileError unless the command samples are executable."""
+        """Raise PlanFileError unless the command samples are executable (finite, of a
+        sane size and duration) and the scalar figures are finite."""
         n = len(self.time)
         if n < 2:
             raise PlanFileError(f"plan {self.id!r}: needs at least 2 samples, has {n}")
+        if n > MAX_PLAN_SAMPLES:
+            raise PlanFileError(
+                f"plan {self.id!r}: {n} samples is too many (at most {MAX_PLAN_SAMPLES})")
         for name in NODE_ARRAYS:
             values = getattr(self, name)
             if name in ("time", "z_d", "zdot_d") or values:
@@ -88,18 +100,35 @@ class Plan:
                     )
                 if not all(math.isfinite(v) for v in values):
                     raise PlanFileError(f"plan {self.id!r}: '{name}' has a NaN or infinite value")
-        t = np.asarray(self.time)
+        t = np.asarray(self.time, dtype=float)
         if np.any(np.diff(t) <= 0.0):
             k = int(np.argmax(np.diff(t) <= 0.0))
             raise PlanFileError(
                 f"plan {self.id!r}: times must be strictly increasing, but time[{k + 1}] = "
                 f"{float(t[k + 1])!r} s follows time[{k}] = {float(t[k])!r} s"
             )
+        if t[-1] - t[0] > MAX_PLAN_DURATION_S:
+            raise PlanFileError(
+                f"plan {self.id!r}: lasts {float(t[-1] - t[0]):g} s, at most "
+                f"{MAX_PLAN_DURATION_S:g} s (a jump lasts a fraction of a second)")
+        if float(np.max(np.abs(np.asarray(self.z_d, dtype=float)))) > MAX_COMMAND_M:
+            raise PlanFileError(
+                f"plan {self.id!r}: 'z_d' reaches beyond {MAX_COMMAND_M:g} m (metres of "
+                f"stroke are no command of this robot)")
         if len(self.phase_names) != len(self.phase_start_index):
             raise PlanFileError(
                 f"plan {self.id!r}: {len(self.phase_names)} phase names but "
                 f"{len(self.phase_start_index)} phase start indices"
             )
+        if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < n
+               for i in self.phase_start_index):
+            raise PlanFileError(
+                f"plan {self.id!r}: 'phase_start_index' must be sample indices in [0, {n - 1}], "
+                f"got {self.phase_start_index!r:.200}")
+        for name in _FINITE_SCALARS:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise PlanFileError(f"plan {self.id!r}: '{name}' must be finite, got {value!r}")
 
     @property
     def duration_s(self) -> float:
@@ -143,11 +172,46 @@ class Plan:
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
             ):
                 raise PlanFileError(f"{source}: '{name}' must be a list of numbers")
+        _check_field_types(plan, source)
         try:
             plan.validate()
         except PlanFileError as exc:
             raise PlanFileError(f"{source}: {exc}") from None
         return plan
+
+
+# Scalars that must be finite numbers, and the type every other checked field must have.
+_FINITE_SCALARS: tuple[str, ...] = (
+    "target_apex_height_m", "predicted_apex_height_m", "liftoff_time_s", "apex_time_s",
+    "solve_time_s", "constraint_violation", "objective", "stamp_unix_s",
+)
+_TEXT_FIELDS: tuple[str, ...] = (
+    "id", "terrain", "solver_status", "warm_start_from", "parameters_yaml",
+)
+
+
+def _check_field_types(plan: Plan, source: str) -> None:
+    """Raise PlanFileError naming the first field of a plan file of the wrong type."""
+    for name in _FINITE_SCALARS:
+        value = getattr(plan, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise PlanFileError(f"{source}: '{name}' must be a number, got "
+                                f"{type(value).__name__}")
+    for name in _TEXT_FIELDS:
+        if not isinstance(getattr(plan, name), str):
+            raise PlanFileError(f"{source}: '{name}' must be a string, got "
+                                f"{type(getattr(plan, name)).__name__}")
+    if not plan.terrain:
+        raise PlanFileError(f"{source}: 'terrain' must name a terrain profile, got ''")
+    if isinstance(plan.iterations, bool) or not isinstance(plan.iterations, int) or (
+            plan.iterations < 0):
+        raise PlanFileError(f"{source}: 'iterations' must be an integer >= 0, got "
+                            f"{plan.iterations!r:.50}")
+    if not isinstance(plan.phase_names, list) or not all(
+            isinstance(v, str) for v in plan.phase_names):
+        raise PlanFileError(f"{source}: 'phase_names' must be a list of strings")
+    if not isinstance(plan.phase_start_index, list):
+        raise PlanFileError(f"{source}: 'phase_start_index' must be a list of integers")
 
 
 # Keys of a plan's figures in the `--json` outputs, and the Plan attribute of each.
@@ -186,11 +250,19 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
     """Read and validate a plan JSON file."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        if p.stat().st_size > MAX_PLAN_FILE_BYTES:  # a plan is kilobytes; never read gigabytes
+            raise PlanFileError(f"{p}: {p.stat().st_size} bytes is too large for a plan file "
+                                f"(at most {MAX_PLAN_FILE_BYTES})")
+        text = p.read_bytes().decode("utf-8")
     except OSError as exc:
-        raise PlanFileError(f"{p}: cannot read plan file: {exc.strerror}") from None
+        raise PlanFileError(f"{p}: cannot read plan file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise PlanFileError(f"{p}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} "
+                            f"at offset {exc.start}); plan files are JSON") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise PlanFileError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except RecursionError:  # [[[[...]]]] nested too deep for the parser
+        raise PlanFileError(f"{p}: not valid JSON (nested too deeply)") from None
     return Plan.from_dict(data, source=str(p))

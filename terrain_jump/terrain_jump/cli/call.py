@@ -28,7 +28,13 @@ from typing import TYPE_CHECKING, Any
 
 from terrain_jump import topics
 from terrain_jump.cli.args import int_in_range, positive_float
-from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, EXIT_USAGE, report_error
+from terrain_jump.cli.exits import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_USAGE,
+    report_error,
+    ros_domain_problem,
+)
 from terrain_jump.plan import plan_summary
 from terrain_jump.planning.request import MAX_NODES, MIN_NODES, SOLVES_PER_REQUEST
 
@@ -151,6 +157,9 @@ def format_summary(s: dict[str, Any]) -> str:
 
 def run_plan(args: argparse.Namespace) -> int:
     """Entry point of ``terrain-jump call plan``."""
+    domain_problem = ros_domain_problem()
+    if domain_problem:
+        return _error(domain_problem)
     if args.out is not None:
         parent = args.out.expanduser().resolve().parent
         if not parent.is_dir():

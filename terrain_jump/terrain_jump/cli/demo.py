@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import threading
 import time
@@ -33,7 +34,13 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump.cli.args import positive_float
-from terrain_jump.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, report_error
+from terrain_jump.cli.exits import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    report_error,
+    ros_domain_problem,
+)
 
 PROG = "terrain-jump demo"
 TERRAINS = ("poppy_seeds", "rigid")
@@ -258,11 +265,16 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``terrain-jump demo``."""
     from terrain_jump.suite import workspace
 
+    domain_problem = None if args.domain_id is not None else ros_domain_problem()
+    if domain_problem:
+        return _error(f"{domain_problem} (or give --domain-id)")
     out_dir = args.out_dir.expanduser().resolve()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        return _error(f"--out-dir {out_dir}: {exc}")
+        return _error(f"--out-dir {out_dir}: {exc.strerror or exc}")
+    if not os.access(out_dir, os.W_OK):
+        return _error(f"--out-dir {out_dir}: the directory is not writable")
     try:
         workspace.ensure_ros_environment()  # re-executes this process when needed
     except workspace.WorkspaceNotBuiltError as exc:

@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from terrain_jump.cli.exits import report_error
+from terrain_jump.cli.exits import report_error, ros_domain_problem
 from terrain_jump.suite.profiles import (
     DEFAULT_PROFILE,
     ProfileError,
@@ -102,6 +102,9 @@ def run(args: argparse.Namespace) -> int:
     from terrain_jump.resources import default_params_dir
     from terrain_jump.suite import launcher, workspace
 
+    domain_problem = ros_domain_problem()
+    if domain_problem:
+        return _error(domain_problem)
     try:
         profile = get_profile(args.profile)
     except ProfileError as exc:

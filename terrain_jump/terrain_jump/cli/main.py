@@ -3,14 +3,36 @@
 Each subcommand lives in its own module exposing ``add_parser(subparsers)``;
 the parser it adds sets ``func`` (called with the parsed args, returns the
 exit code). Modules that need ROS import rclpy only inside ``func``.
+
+The exit-code contract of every subcommand (cli/exits.py) is kept here, at the
+top: an error class of the suite that escapes a subcommand is one line on
+stderr (exit 2 for bad input, 1 for a failed job), anything else one line
+"internal error: ..." (exit 1), Ctrl-C exits 130 and a reader that closed the
+pipe ends the command quietly. ``--debug`` lets the traceback through.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from terrain_jump.cli.exits import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_SIGPIPE,
+    EXIT_USAGE,
+    exit_code_for,
+    report_error,
+)
+from terrain_jump.errors import TerrainJumpError
+
+PROG = "terrain-jump"
 
 # Modules providing subcommands, in the order `--help` lists them.
 SUBCOMMAND_MODULES: tuple[str, ...] = (
@@ -31,7 +53,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="terrain-jump",
         description="Plan, simulate, execute and analyse terrain-aware jumps of a "
         "spring-legged hopper on rigid ground and granular media.",
+        epilog="Exit codes: 0 success, 1 the job ran and failed, 2 bad input (one line on "
+        "stderr), 130 interrupted. --debug shows the traceback of an unexpected error.",
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="let the Python traceback of an error through (for bug reports)")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMAND_MODULES:
         try:
@@ -44,14 +70,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _prog_of(args: argparse.Namespace) -> str:
+    """``terrain-jump <subcommand>``, as the subcommand's own messages name it."""
+    command = getattr(args, "command", None)
+    return f"{PROG} {command}" if command else PROG
+
+
+@contextmanager
+def _warnings_as_lines(prog: str) -> Iterator[None]:
+    """Show a warning of the suite (a bad cache entry moved aside, an unwritable cache)
+    as one ``<prog>: warning: ...`` line on stderr, each message once."""
+
+    def show(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
+        print(f"{prog}: warning: {message}", file=sys.stderr, flush=True)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = show
+        yield
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null: the reader is gone, and the interpreter's own flush at
+    exit must not raise BrokenPipeError again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real file descriptor (a capture)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the process exit code."""
+    """Run the CLI; returns the process exit code (0, 1, 2, 130 or 141, see exits.py)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         parser.print_help()
-        return 2
-    return int(args.func(args) or 0)
+        return EXIT_USAGE
+    prog = _prog_of(args)
+    try:
+        with _warnings_as_lines(prog):
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()  # a closed pipe shows here, inside the handler
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_SIGPIPE
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        return EXIT_INTERRUPTED
+    except TerrainJumpError as exc:
+        if args.debug:
+            raise
+        return report_error(prog, str(exc), exit_code_for(exc))
+    except Exception as exc:
+        if args.debug:
+            raise
+        return report_error(prog, f"internal error: {type(exc).__name__}: {exc}, run with "
+                            f"`{PROG} --debug ...` for the traceback", EXIT_FAILED)
 
 
 if __name__ == "__main__":

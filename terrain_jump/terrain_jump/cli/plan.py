@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 from typing import Any
 
 from terrain_jump.cli.args import (
     add_cache_argument,
     add_terrain_arguments,
     check_terrain_arguments,
-    positive_float,
+    height_m,
+    output_path,
+    time_limit_s,
 )
 from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, report_error
 from terrain_jump.errors import TerrainJumpError
 from terrain_jump.params import load_model_params
 from terrain_jump.plan import plan_summary, save_plan
+from terrain_jump.planning.outcome import PlanStatus
 from terrain_jump.planning.request import OFFLINE_TIME_LIMIT_S, PlanRequest
 from terrain_jump.planning.service import PlanningService
 from terrain_jump.resources import default_params_dir
@@ -35,13 +37,13 @@ def add_parser(subparsers: Any) -> None:
         "--cold. Exit code: 0 planned, 1 no plan (unreachable, solver failed), 2 bad input.",
     )
     add_terrain_arguments(plan)
-    plan.add_argument("--height", type=positive_float, required=True, metavar="METRES",
+    plan.add_argument("--height", type=height_m, required=True, metavar="METRES",
                       help="target apex height: rise of the rod at the CoM apex [m]")
-    plan.add_argument("--out", type=Path, metavar="PLAN.json",
+    plan.add_argument("--out", type=output_path, metavar="PLAN.json",
                       help="write the plan (what `terrain-jump simulate` executes)")
     plan.add_argument("--cold", action="store_true",
                       help="start from zeros, as the paper did (ignore the solution cache)")
-    plan.add_argument("--time-limit", type=positive_float, default=OFFLINE_TIME_LIMIT_S,
+    plan.add_argument("--time-limit", type=time_limit_s, default=OFFLINE_TIME_LIMIT_S,
                       metavar="S", help="IPOPT wall-clock limit per solve [s] "
                       f"(default {OFFLINE_TIME_LIMIT_S:g})")
     add_cache_argument(plan)
@@ -65,6 +67,8 @@ def run_plan(args: argparse.Namespace) -> int:
                                              args.time_limit))
     except TerrainJumpError as exc:
         return report_error(PROG, str(exc))
+    if response.status.refused and response.status is not PlanStatus.OUT_OF_RANGE:
+        return report_error(PROG, response.message)  # a bad request: bad input, exit 2
     plan = response.plan
     summary: dict[str, Any] = {
         "success": response.success,

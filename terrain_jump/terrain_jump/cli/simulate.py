@@ -23,7 +23,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from terrain_jump.cli.exits import EXIT_OK, report_error
+from terrain_jump.cli.exits import EXIT_OK, UsageError, exit_code_for, report_error
 from terrain_jump.commands import HermiteCommand
 from terrain_jump.errors import TerrainJumpError
 
@@ -32,10 +32,13 @@ PROG = "terrain-jump simulate"
 _SINE_KEYS = {"amplitude", "frequency", "cycles", "rate"}
 _LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-
-
-class UsageError(TerrainJumpError, ValueError):
-    """A command-line input that cannot be used (reported, exit code 2)."""
+# Sane sizes: a jump lasts a fraction of a second; beyond these a run takes minutes
+# or gigabytes. A stroke of this robot is centimetres.
+MAX_COMMAND_DURATION_S = 10.0
+MAX_COMMAND_SAMPLES = 200_000
+MAX_AMPLITUDE_M = 0.5
+MAX_SCALE_FACTOR = 1000.0
+MIN_RTOL = 1e-12
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -124,6 +127,16 @@ def parse_command_spec(spec: str) -> HermiteCommand:
     rate = _number(values.get("rate", "2000"), "--command rate")
     if frequency <= 0 or cycles <= 0 or rate <= 0:
         raise UsageError("--command: frequency, cycles and rate must be > 0")
+    if not math.isfinite(amplitude) or abs(amplitude) > MAX_AMPLITUDE_M:
+        raise UsageError(f"--command: amplitude must be at most {MAX_AMPLITUDE_M:g} m, "
+                         f"got {values['amplitude']!r}")
+    duration_s = cycles / frequency
+    if duration_s > MAX_COMMAND_DURATION_S:
+        raise UsageError(f"--command: {cycles:g} cycles at {frequency:g} Hz last "
+                         f"{duration_s:g} s, at most {MAX_COMMAND_DURATION_S:g} s")
+    if duration_s * rate > MAX_COMMAND_SAMPLES:
+        raise UsageError(f"--command: {duration_s:g} s at {rate:g} Hz is "
+                         f"{duration_s * rate:.3g} samples, at most {MAX_COMMAND_SAMPLES}")
     if rate < 8 * frequency:
         raise UsageError(
             f"--command: rate {rate:g} Hz is too coarse for a {frequency:g} Hz sine "
@@ -147,20 +160,20 @@ def parse_scales(items: list[str]) -> dict[str, float]:
         factor = _number(value, f"--scale {key}")
         if factor < 0:
             raise UsageError(f"--scale {key}: factor must be >= 0, got {value!r}")
+        if factor > MAX_SCALE_FACTOR:
+            raise UsageError(f"--scale {key}: factor must be at most {MAX_SCALE_FACTOR:g}, "
+                             f"got {value!r}")
         factors[key] = factor
     return factors
 
 
 def _check_output_path(path_text: str) -> Path:
-    path = Path(path_text)
-    if path.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise UsageError(f"--plot {path_text!r}: the file must end in .png, .pdf or .svg")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise UsageError(f"--plot {path_text!r}: directory {str(parent)!r} does not exist")
-    if path.is_dir():
-        raise UsageError(f"--plot {path_text!r} is a directory")
-    return path
+    from terrain_jump.cli.args import PLOT_SUFFIXES, output_file_problem
+
+    problem = output_file_problem(path_text, "--plot", suffixes=PLOT_SUFFIXES)
+    if problem:
+        raise UsageError(problem)
+    return Path(path_text)
 
 
 # --- the subcommand ---------------------------------------------------------
@@ -173,9 +186,9 @@ def _prepare(args: argparse.Namespace) -> tuple[Any, HermiteCommand, str, Path |
 
     if (args.plan is None) == (args.command_spec is None):
         raise UsageError("give either a PLAN.json file or --command SPEC (exactly one)")
-    plot_path = _check_output_path(args.plot) if args.plot else None
-    if not (0.0 < args.rtol < 1e-2):
-        raise UsageError(f"--rtol must be in (0, 0.01), got {args.rtol!r}")
+    plot_path = _check_output_path(args.plot) if args.plot is not None else None
+    if not (MIN_RTOL <= args.rtol < 1e-2):
+        raise UsageError(f"--rtol must be in [{MIN_RTOL:g}, 0.01), got {args.rtol!r}")
     factors = parse_scales(args.scale)
     terrain = args.terrain
     if args.plan is not None:
@@ -206,8 +219,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = simulate(params, command, rtol=args.rtol,
                           saturate_current=not args.no_current_limit)
-    except TerrainJumpError as exc:
-        return report_error(PROG, str(exc))
+    except TerrainJumpError as exc:  # bad input exits 2, a simulation that failed 1
+        return report_error(PROG, str(exc), exit_code_for(exc))
 
     if plot_path is not None:
         from terrain_jump.plots.simulation import plot_simulation
@@ -217,6 +230,10 @@ def run(args: argparse.Namespace) -> int:
         plot_simulation(result, plot_path, title=title, motor_force_limit_n=limit)
 
     summary = result.summary()
+    limits = params.limits
+    beyond = beyond_limits(summary, max_motor_force_n=limits.max_motor_force_n,
+                           max_actuator_stroke_m=limits.max_actuator_stroke_m,
+                           min_rod_foot_distance_m=limits.min_rod_foot_distance_m)
     if args.json:
         out = {
             **summary,
@@ -225,6 +242,10 @@ def run(args: argparse.Namespace) -> int:
             "scale": parse_scales(args.scale),
             "current_limit": not args.no_current_limit,
             "motor_force_limit_n": params.drive.peak_force_n,
+            "task_limits": {"max_motor_force_n": limits.max_motor_force_n,
+                            "max_actuator_stroke_m": limits.max_actuator_stroke_m,
+                            "min_rod_foot_distance_m": limits.min_rod_foot_distance_m},
+            "beyond_limits": beyond,
             "parameters_fingerprint": params.fingerprint(),
             "plot": str(plot_path) if plot_path is not None else None,
         }
@@ -232,7 +253,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_report(summary, terrain=params.terrain.name, source=source,
                             force_limit_n=None if args.no_current_limit
-                            else params.drive.peak_force_n))
+                            else params.drive.peak_force_n,
+                            stroke_limit_m=limits.max_actuator_stroke_m,
+                            task_force_limit_n=limits.max_motor_force_n,
+                            min_distance_m=limits.min_rod_foot_distance_m))
         if plot_path is not None:
             print(f"plot: {plot_path}")
     return EXIT_OK
@@ -246,22 +270,58 @@ def _ms(value: object) -> str:
     return "-" if value is None else f"{float(value) * 1e3:.2f} ms"  # type: ignore[arg-type]
 
 
+def beyond_limits(
+    summary: dict[str, Any], *, max_motor_force_n: float, max_actuator_stroke_m: float,
+    min_rod_foot_distance_m: float,
+) -> list[str]:
+    """The task limits (params' ``limits:``, those a plan is made under) a run went beyond."""
+    out = []
+    if summary["peak_motor_force_n"] > max_motor_force_n:
+        out.append("max_motor_force_n")
+    if summary["max_actuator_stroke_m"] > max_actuator_stroke_m:
+        out.append("max_actuator_stroke_m")
+    if summary["min_rod_foot_distance_m"] < min_rod_foot_distance_m:
+        out.append("min_rod_foot_distance_m")
+    return out
+
+
+def _left_ground(summary: dict[str, Any]) -> str:
+    """yes (a jump), "foot only" (a liftoff without an apex above it) or no."""
+    if summary["left_ground"]:
+        return "yes"
+    if any(e["name"] == "liftoff" for e in summary.get("events", [])):
+        return "the foot only (no jump)"
+    return "no"
+
+
 def format_report(
-    summary: dict[str, Any], *, terrain: str, source: str, force_limit_n: float | None
+    summary: dict[str, Any], *, terrain: str, source: str, force_limit_n: float | None,
+    stroke_limit_m: float | None = None, task_force_limit_n: float | None = None,
+    min_distance_m: float | None = None,
 ) -> str:
-    """The human-readable report of one run."""
+    """The human-readable report of one run; a value beyond its task limit is flagged."""
     limit = f" (limit {force_limit_n:.2f} N)" if force_limit_n else " (no current limit)"
+    if task_force_limit_n is not None and summary["peak_motor_force_n"] > task_force_limit_n:
+        limit += f"  BEYOND the task limit of {task_force_limit_n:.2f} N"
+    stroke = ""
+    if stroke_limit_m is not None:
+        over = summary["max_actuator_stroke_m"] > stroke_limit_m
+        stroke = f"  ({'BEYOND the limit' if over else 'limit'} {stroke_limit_m * 1e3:.2f} mm)"
+    distance = ""
+    if min_distance_m is not None:
+        under = summary["min_rod_foot_distance_m"] < min_distance_m
+        distance = f"  ({'BELOW the limit' if under else 'limit'} {min_distance_m * 1e3:.2f} mm)"
     lines = [
         f"terrain:            {terrain}",
         f"executed:           {source}",
         f"result:             {summary['message']}",
-        f"left ground:        {'yes' if summary['left_ground'] else 'no'}",
+        f"left ground:        {_left_ground(summary)}",
         f"hop height:         {_mm(summary['hop_height_m'])}  (CoM-apex rise of the rod)",
         f"rod peak height:    {_mm(summary['rod_peak_height_m'])}",
         f"liftoff time:       {_ms(summary['liftoff_time_s'])}",
         f"apex time:          {_ms(summary['apex_time_s'])}",
         f"peak motor force:   {summary['peak_motor_force_n']:.2f} N{limit}",
-        f"max stroke:         {_mm(summary['max_actuator_stroke_m'])}",
-        f"min rod-foot dist.: {_mm(summary['min_rod_foot_distance_m'])}",
+        f"max stroke:         {_mm(summary['max_actuator_stroke_m'])}{stroke}",
+        f"min rod-foot dist.: {_mm(summary['min_rod_foot_distance_m'])}{distance}",
     ]
     return "\n".join(lines)

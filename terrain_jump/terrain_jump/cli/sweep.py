@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 from typing import Any
 
-from terrain_jump.cli.args import add_terrain_arguments, check_terrain_arguments, parse_heights
+from terrain_jump.cli.args import (
+    add_terrain_arguments,
+    check_terrain_arguments,
+    output_path,
+    parse_heights,
+)
 from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, report_error
 from terrain_jump.errors import TerrainJumpError
 from terrain_jump.params import load_model_params
@@ -34,7 +38,7 @@ def add_parser(subparsers: Any) -> None:
                             "or a comma-separated list")
     sweep.add_argument("--compare-cold", action="store_true",
                        help="also solve every target from zeros and compare objectives")
-    sweep.add_argument("--out-dir", type=Path, metavar="DIR",
+    sweep.add_argument("--out-dir", type=output_path, metavar="DIR",
                        help="write each plan as DIR/<terrain>_<mm>mm.json")
     sweep.set_defaults(func=run_sweep)
 
