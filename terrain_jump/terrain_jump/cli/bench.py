@@ -11,6 +11,7 @@ from typing import Any
 from terrain_jump.cli.args import int_in_range
 from terrain_jump.cli.exits import report_error
 from terrain_jump.planning import nlp
+from terrain_jump.planning.request import NODES_PER_PHASE_RANGE
 
 
 def add_parser(subparsers: Any) -> None:
@@ -31,7 +32,8 @@ def add_parser(subparsers: Any) -> None:
                       help="terrain to benchmark (repeatable; default: rigid and poppy_seeds)")
     plan.add_argument("--repeats", type=int_in_range(1, 1000), default=3, metavar="R",
                       help="solves per target for the medians (default 3)")
-    plan.add_argument("--nodes", type=int, default=nlp.DEFAULT_NODES_PER_PHASE, metavar="N",
+    plan.add_argument("--nodes", type=int_in_range(*NODES_PER_PHASE_RANGE),
+                      default=nlp.DEFAULT_NODES_PER_PHASE, metavar="N",
                       help="nodes per phase (default 31)")
     plan.add_argument("--no-plan", action="store_true",
                       help="skip the whole-plan column (verify + correct), faster")
@@ -39,12 +41,14 @@ def add_parser(subparsers: Any) -> None:
                       help="directory with robot.yaml and terrains/")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
     plan.set_defaults(func=run_bench_plan)
-    bench.set_defaults(func=lambda args: (bench.print_help(), 2)[1])
+    bench.set_defaults(func=lambda args: report_error(
+        "terrain-jump bench", "give a BENCHMARK: plan (`terrain-jump bench --help`)"))
 
 
 def run_bench_plan(args: argparse.Namespace) -> int:
     """Run the planner benchmark."""
-    from terrain_jump.params import terrain_names
+    from terrain_jump.errors import TerrainJumpError
+    from terrain_jump.params import load_model_params, terrain_names
     from terrain_jump.planning import bench as plan_bench
     from terrain_jump.resources import default_params_dir
 
@@ -54,6 +58,11 @@ def run_bench_plan(args: argparse.Namespace) -> int:
     if unknown:
         return report_error("terrain-jump bench plan", f"unknown terrain {unknown[0]!r}; "
                             f"known terrains: {', '.join(known)}")
+    for terrain in terrains:  # a broken parameter file is bad input, found before any solve
+        try:
+            load_model_params(terrain, args.params_dir)
+        except TerrainJumpError as exc:
+            return report_error("terrain-jump bench plan", str(exc))
 
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)

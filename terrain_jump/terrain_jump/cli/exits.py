@@ -55,7 +55,7 @@ def ros_domain_problem(environ: dict[str, str] | None = None) -> str | None:
         value = int(text)
     except ValueError:
         value = -1
-    if not (text.isdigit() and 0 <= value <= MAX_ROS_DOMAIN_ID):
+    if not (text.isascii() and text.isdigit() and 0 <= value <= MAX_ROS_DOMAIN_ID):
         return (f"ROS_DOMAIN_ID must be an integer in [0, {MAX_ROS_DOMAIN_ID}], got "
                 f"{text!r}")
     return None

@@ -20,7 +20,7 @@ import sys
 import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, NoReturn
 
 from terrain_jump.cli.exits import (
     EXIT_FAILED,
@@ -31,6 +31,7 @@ from terrain_jump.cli.exits import (
     report_error,
 )
 from terrain_jump.errors import TerrainJumpError
+from terrain_jump.planning.solution_cache import CacheWarning
 
 PROG = "terrain-jump"
 
@@ -47,9 +48,19 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
 )
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line on stderr, as the contract says
+    (argparse's own print the usage first); subparsers are of the same class."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``<prog>: error: <message>`` and exit 2."""
+        report_error(self.prog, f"{message} (`{self.prog} --help` for the usage)")
+        sys.exit(EXIT_USAGE)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every available subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="terrain-jump",
         description="Plan, simulate, execute and analyse terrain-aware jumps of a "
         "spring-legged hopper on rigid ground and granular media.",
@@ -70,6 +81,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _commands(parser: argparse.ArgumentParser) -> list[str]:
+    """The subcommand names of a parser."""
+    for action in parser._actions:  # argparse keeps its subparsers only here
+        if isinstance(action, argparse._SubParsersAction):
+            return list(action.choices)
+    return []
+
+
 def _prog_of(args: argparse.Namespace) -> str:
     """``terrain-jump <subcommand>``, as the subcommand's own messages name it."""
     command = getattr(args, "command", None)
@@ -81,11 +100,16 @@ def _warnings_as_lines(prog: str) -> Iterator[None]:
     """Show a warning of the suite (a bad cache entry moved aside, an unwritable cache)
     as one ``<prog>: warning: ...`` line on stderr, each message once."""
 
-    def show(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
-        print(f"{prog}: warning: {message}", file=sys.stderr, flush=True)
+    original = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], *rest: Any, **kw: Any) -> None:
+        if issubclass(category, CacheWarning):
+            print(f"{prog}: warning: {message}", file=sys.stderr, flush=True)
+        else:  # a library's warning keeps Python's own filters and format
+            original(message, category, *rest, **kw)
 
     with warnings.catch_warnings():
-        warnings.simplefilter("default")
+        warnings.filterwarnings("default", category=CacheWarning)
         warnings.showwarning = show
         yield
 
@@ -105,8 +129,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
-        parser.print_help()
-        return EXIT_USAGE
+        return report_error(PROG, f"give a COMMAND: {', '.join(_commands(parser))} "
+                            f"(`{PROG} --help` says what each does)")
     prog = _prog_of(args)
     try:
         with _warnings_as_lines(prog):

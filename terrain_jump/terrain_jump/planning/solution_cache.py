@@ -135,7 +135,8 @@ class SolutionCache:
     def _load_entry(self, path: Path) -> tuple[Guess, float, float] | None:
         """(guess, objective, target offset) of a valid entry; a bad one is moved aside."""
         try:
-            with np.load(path, allow_pickle=False) as data:
+            # Our own handle: np.load leaks its file when the archive is bad.
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
                 problem = self._entry_problem(data)
                 if problem is None:
                     guess = (np.asarray(data["primal"], dtype=float).copy(),
