@@ -250,6 +250,20 @@ class ModelParams:
         text = json.dumps(self.to_dict(), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
+    def check_ranges(self, where: str = "parameters") -> None:
+        """Raise ParameterError naming the first value outside the range its file would
+        allow (a :meth:`scaled` copy can leave it: a stiffness scaled by 0, say)."""
+        groups = {"robot": self.robot, "drive": self.drive, "limits": self.limits,
+                  "terrain": self.terrain.added_mass}
+        for group_name, group in groups.items():
+            for name, (lo, hi, inclusive) in getattr(group, "RANGES", {}).items():
+                value = getattr(group, name)
+                if not (math.isfinite(value) and (value >= lo if inclusive else value > lo)
+                        and value <= hi):
+                    bound = "[" if inclusive else "("
+                    raise ParameterError(f"{where}: '{group_name}.{name}' = {value!r} is out of "
+                                         f"range {bound}{lo:g}, {hi:g}]")
+
     def scaled(self, factors: dict[str, float]) -> ModelParams:
         """A copy with parameters multiplied, for model-mismatch studies.
 
@@ -294,6 +308,8 @@ def _read_yaml(path: Path) -> dict[str, Any]:
         raise ParameterError(
             f"{path}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset "
             f"{exc.start}); parameter files are UTF-8 YAML") from None
+    except ValueError as exc:  # a NUL byte in the path
+        raise ParameterError(f"{str(path)!r}: not a usable path ({exc})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:  # PyYAML words it over several lines: one line here
@@ -396,7 +412,10 @@ def load_terrain_file(path: str | os.PathLike[str]) -> TerrainParams:
 def terrain_names(params_dir: str | os.PathLike[str] | None = None) -> list[str]:
     """Names of the terrain profiles in ``params_dir/terrains/``."""
     directory = Path(params_dir or default_params_dir()) / "terrains"
-    return sorted(p.stem for p in directory.glob("*.yaml"))
+    try:
+        return sorted(p.stem for p in directory.glob("*.yaml"))
+    except (OSError, ValueError):  # a path the system refuses (too long, a NUL byte): none
+        return []
 
 
 def load_terrain(name: str, params_dir: str | os.PathLike[str] | None = None) -> TerrainParams:

@@ -259,6 +259,8 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
     except UnicodeDecodeError as exc:
         raise PlanFileError(f"{p}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} "
                             f"at offset {exc.start}); plan files are JSON") from None
+    except ValueError as exc:  # a NUL byte in the path
+        raise PlanFileError(f"{str(p)!r}: not a usable path ({exc})") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

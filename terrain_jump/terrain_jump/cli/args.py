@@ -60,6 +60,8 @@ def output_file_problem(path: str | os.PathLike[str], flag: str, *,
         return f"{flag}: {exc}"
     except OSError as exc:  # a path the system refuses outright (too long, a loop)
         return f"{flag} {text!r}: {exc.strerror or exc}"
+    except ValueError as exc:  # a NUL byte
+        return f"{flag} {text!r}: not a usable path ({exc})"
     if suffixes and target.suffix.lower() not in suffixes and Path(
             text).suffix.lower() not in suffixes:
         return f"{flag} {text!r}: the file must end in {', '.join(suffixes)}"
@@ -77,8 +79,8 @@ def output_dir_problem(path: str | os.PathLike[str], flag: str) -> str | None:
     if not text.strip():
         return f"{flag}: the directory path is empty"
     directory = Path(text).expanduser()
-    if not directory.is_dir():
-        return f"{flag}: {text} is not a directory"
+    if not _is_dir(directory):
+        return f"{flag}: {text!r} is not a directory"
     if not os.access(directory, os.W_OK | os.X_OK):
         return f"{flag}: {text} is not writable (permission denied)"
     return None
@@ -161,11 +163,19 @@ def add_cache_argument(parser: argparse.ArgumentParser) -> None:
                              "~/.cache/terrain_jump)")
 
 
+def _is_dir(path: Path) -> bool:
+    """Path.is_dir, False for a path the system refuses (too long, a loop) too."""
+    try:
+        return path.is_dir()
+    except (OSError, ValueError):
+        return False
+
+
 def check_terrain_arguments(args: argparse.Namespace) -> str | None:
     """What is wrong with --terrain / --params-dir (its files are loaded) / output paths,
     or None. Checked before any work, so that nothing is solved for an unusable output."""
     params_dir = args.params_dir or default_params_dir()
-    if not (params_dir / "terrains").is_dir():
+    if not _is_dir(params_dir / "terrains"):
         return f"no terrains/ directory in {params_dir}"
     known = terrain_names(params_dir)
     if args.terrain not in known:

@@ -52,7 +52,15 @@ def run_bench_plan(args: argparse.Namespace) -> int:
     from terrain_jump.planning import bench as plan_bench
     from terrain_jump.resources import default_params_dir
 
-    known = terrain_names(args.params_dir or default_params_dir())
+    params_dir = args.params_dir or default_params_dir()
+    try:
+        has_terrains = (params_dir / "terrains").is_dir()
+    except (OSError, ValueError):  # too long, a NUL byte
+        has_terrains = False
+    if not has_terrains:
+        return report_error("terrain-jump bench plan", f"no terrains/ directory in "
+                            f"{str(params_dir)!r}")
+    known = terrain_names(params_dir)
     terrains = args.terrains or ["rigid", "poppy_seeds"]
     unknown = [t for t in terrains if t not in known]
     if unknown:

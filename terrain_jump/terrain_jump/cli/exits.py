@@ -64,5 +64,7 @@ def ros_domain_problem(environ: dict[str, str] | None = None) -> str | None:
 def report_error(prog: str, message: str, code: int = EXIT_USAGE) -> int:
     """Print ``<prog>: error: <message>`` on stderr; returns ``code`` (default: bad input)."""
     one_line = " ".join(message.split())  # a message over several lines would break the contract
-    print(f"{prog}: error: {one_line}", file=sys.stderr, flush=True)
+    # A path of non-UTF-8 bytes holds lone surrogates: shown escaped, never raising here.
+    safe = one_line.encode("utf-8", "backslashreplace").decode("utf-8")
+    print(f"{prog}: error: {safe}", file=sys.stderr, flush=True)
     return code

@@ -104,7 +104,8 @@ def _warnings_as_lines(prog: str) -> Iterator[None]:
 
     def show(message: Warning | str, category: type[Warning], *rest: Any, **kw: Any) -> None:
         if issubclass(category, CacheWarning):
-            print(f"{prog}: warning: {message}", file=sys.stderr, flush=True)
+            text = " ".join(str(message).split()).encode("utf-8", "backslashreplace").decode()
+            print(f"{prog}: warning: {text}", file=sys.stderr, flush=True)
         else:  # a library's warning keeps Python's own filters and format
             original(message, category, *rest, **kw)
 

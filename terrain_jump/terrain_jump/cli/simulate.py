@@ -204,6 +204,7 @@ def _prepare(args: argparse.Namespace) -> tuple[Any, HermiteCommand, str, Path |
     params = load_model_params(terrain, args.params_dir)
     if factors:
         params = params.scaled(factors)
+        params.check_ranges("--scale")  # a scaled value the model cannot take (a 0 stiffness)
     return params, command, source, plot_path
 
 

@@ -88,8 +88,8 @@ def check_nodes(nodes_per_phase: int, *, name: str = "nodes per phase", hint: st
 def check_time_limit(time_limit_s: float, *, name: str = "time limit", hint: str = "") -> None:
     """Refuse a time limit that is not a finite number of seconds > 0."""
     if not math.isfinite(time_limit_s):  # inf is no limit, and "> 0" would read as true
-        raise RequestError(f"{name} must be a finite number of seconds{hint}, "
-                           f"got {time_limit_s!r}", field=name)
+        raise RequestError(f"{name} must be > 0 s and finite{hint}, got {time_limit_s!r}",
+                           field=name)
     if time_limit_s <= 0.0:
         raise RequestError(f"{name} must be > 0 s{hint}, got {time_limit_s!r}", field=name)
 

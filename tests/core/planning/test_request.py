@@ -81,9 +81,9 @@ def test_an_integer_target_resolves_to_a_float():
         (PlanRequest(0.05, time_limit_s=-1.0), "time_limit", PlanStatus.BAD_REQUEST,
          "time_limit must be > 0 s (0: default), got -1.0"),
         (PlanRequest(0.05, time_limit_s=math.inf), "time_limit", PlanStatus.BAD_REQUEST,
-         "time_limit must be a finite number of seconds (0: default), got inf"),
+         "time_limit must be > 0 s and finite (0: default), got inf"),
         (PlanRequest(0.05, time_limit_s=math.nan), "time_limit", PlanStatus.BAD_REQUEST,
-         "time_limit must be a finite number of seconds (0: default), got nan"),
+         "time_limit must be > 0 s and finite (0: default), got nan"),
     ],
 )
 def test_a_bad_field_is_named_with_its_status(request_, field, status, message):
