@@ -385,3 +385,43 @@ def test_to_yaml_round_trips_values(grains: ModelParams) -> None:
     assert data["robot"]["motor_mass_kg"] == 0.948
     assert data["terrain"]["added_mass"]["drag_factor"] == 17.2
     assert data["terrain"]["phase_schedule"] == list(grains.terrain.phase_schedule)
+
+
+# --- files that are not text, paths that are not paths ---------------------------------
+
+
+@pytest.mark.parametrize("which", ["robot.yaml", "terrains/rigid.yaml"])
+def test_a_file_that_is_not_utf8_is_named_without_its_bytes(params_dir: Path, which) -> None:
+    path = params_dir / which
+    data = path.read_bytes()
+    path.write_bytes(data[:10] + b"\xff\xfe\x00 binary" + data[10:])
+    with pytest.raises(ParameterError) as info:
+        load_model_params("rigid", params_dir)
+    message = str(info.value)
+    assert message == (f"{path}: not a UTF-8 text file (byte 0xff at offset 10); "
+                       f"parameter files are UTF-8 YAML")
+
+
+def test_a_yaml_error_is_one_line(params_dir: Path) -> None:
+    (params_dir / "robot.yaml").write_text("robot: [1, 2\n  drive: {\n")
+    with pytest.raises(ParameterError, match="not valid YAML") as info:
+        load_model_params("rigid", params_dir)
+    assert "\n" not in str(info.value)
+
+
+def test_a_path_with_a_nul_byte(tmp_path: Path) -> None:
+    assert terrain_names(str(tmp_path) + "\x00x") == []
+    with pytest.raises(ParameterError, match="not a usable path"):
+        load_robot_file(str(tmp_path / "robot\x00.yaml"))
+
+
+def test_check_ranges_finds_a_scaled_value_the_model_cannot_take() -> None:
+    rigid = load_model_params("rigid")
+    rigid.check_ranges()  # the shipped values are in range
+    rigid.scaled({"robot.spring_damping_n_s_per_m": 0.0}).check_ranges()  # [0, ...]: allowed
+    with pytest.raises(ParameterError,
+                       match=r"--scale: 'robot.spring_stiffness_n_per_m' = 0.0 is out of range "
+                             r"\(0, 1e\+07\]"):
+        rigid.scaled({"robot.spring_stiffness_n_per_m": 0.0}).check_ranges("--scale")
+    with pytest.raises(ParameterError, match="'drive.peak_current_a'"):
+        rigid.scaled({"drive.peak_current_a": 1e6}).check_ranges()

@@ -136,3 +136,62 @@ def test_optional_arrays_may_be_empty() -> None:
     plan = make_plan(motor_force=[])
     plan.validate()
     assert set(NODE_ARRAYS) >= {"time", "z_d", "zdot_d"}
+
+
+# --- every field checked for what it must be ------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d.update(id=7), "'id' must be a string, got int"),
+        (lambda d: d.update(terrain=None), "'terrain' must be a string, got NoneType"),
+        (lambda d: d.update(terrain=""), "'terrain' must name a terrain profile"),
+        (lambda d: d.update(target_apex_height_m="0.05"),
+         "'target_apex_height_m' must be a number, got str"),
+        (lambda d: d.update(liftoff_time_s=True), "'liftoff_time_s' must be a number"),
+        (lambda d: d.update(apex_time_s=float("nan")), "'apex_time_s' must be finite, got nan"),
+        (lambda d: d.update(objective=float("inf")), "'objective' must be finite"),
+        (lambda d: d.update(iterations=-3), "'iterations' must be an integer >= 0"),
+        (lambda d: d.update(iterations=2.5), "'iterations' must be an integer >= 0"),
+        (lambda d: d.update(phase_names=["stance", 3]), "'phase_names' must be a list of str"),
+        (lambda d: d.update(phase_names="stance"), "'phase_names' must be a list of str"),
+        (lambda d: d.update(phase_start_index=[0, 31]),
+         r"'phase_start_index' must be sample indices in \[0, 30\]"),
+        (lambda d: d.update(phase_start_index=[0, 1.5]), "'phase_start_index' must be sample"),
+        (lambda d: d.update(phase_start_index={"a": 1}), "'phase_start_index' must be a list"),
+        (lambda d: d.update(solver_status=["ok"]), "'solver_status' must be a string"),
+        (lambda d: d.update(z_d=[1e6] * 31), r"'z_d' reaches beyond 1 m"),
+        (lambda d: d.update(time=[k * 1.0 for k in range(31)]), r"lasts 30 s, at most 10 s"),
+    ],
+)
+def test_hostile_fields_are_refused_with_their_name(tmp_path: Path, change: Any,
+                                                    message: str) -> None:
+    data = make_plan().to_dict()
+    change(data)
+    with pytest.raises(PlanFileError, match=message):
+        load_plan(write_json(tmp_path / "p.json", data))
+
+
+def test_a_plan_of_too_many_samples_is_refused() -> None:
+    n = 100_001
+    plan = make_plan(n=n, motor_force=[])
+    plan.time = list(np.linspace(0.0, 1.0, n))
+    with pytest.raises(PlanFileError, match="100001 samples is too many"):
+        plan.validate()
+
+
+def test_a_plan_file_that_is_not_utf8(tmp_path: Path) -> None:
+    path = tmp_path / "p.json"
+    path.write_bytes(b'{"id": "\xe9t\xe9"}')
+    with pytest.raises(PlanFileError) as info:
+        load_plan(path)
+    assert str(info.value) == (f"{path}: not a UTF-8 text file (byte 0xe9 at offset 8); "
+                               f"plan files are JSON")
+
+
+def test_a_plan_file_nested_too_deeply(tmp_path: Path) -> None:
+    path = tmp_path / "p.json"
+    path.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(PlanFileError, match="not valid JSON"):
+        load_plan(path)
