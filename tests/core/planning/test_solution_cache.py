@@ -172,3 +172,15 @@ def test_a_good_reachable_range_is_kept(tmp_path, params) -> None:
     assert json.loads((cache.directory / "reachable.json").read_text()) == {
         "low_m": 0.012, "high_m": 0.095}
     assert cache.load_reachable() == (0.012, 0.095)
+
+
+def test_entries_respect_the_umask_so_a_shared_cache_stays_readable(tmp_path, params) -> None:
+    old = os.umask(0o022)
+    try:
+        cache = _cache(tmp_path, params)
+        cache.store(0.05, _guess(), 1.0)
+        cache.store_reachable(0.01, 0.1)
+    finally:
+        os.umask(old)
+    for name in ("target_0.05000.npz", "reachable.json"):
+        assert stat.S_IMODE((cache.directory / name).stat().st_mode) == 0o644
