@@ -349,3 +349,45 @@ def test_benchmark_script_runs() -> None:
     for row in rows:
         assert 0.4 < row["simulated_s"] < 0.6 and row["hop_height_m"] > 0.01
         assert row["warm_median_ms"] > 0.0 and row["first_call_ms"] > 0.0
+
+
+# --- a report that does not contradict itself ---------------------------------------------
+
+
+def _summary(**changes: object) -> dict[str, object]:
+    base: dict[str, object] = {
+        "message": "the foot left the ground but the robot did not jump", "left_ground": False,
+        "hop_height_m": None, "rod_peak_height_m": None, "liftoff_time_s": None,
+        "apex_time_s": None, "peak_motor_force_n": 10.0, "max_actuator_stroke_m": 0.01,
+        "min_rod_foot_distance_m": 0.05,
+        "events": [{"time_s": 0.1, "name": "liftoff", "from": "stance", "to": "flight"}],
+    }
+    base.update(changes)
+    return base
+
+
+def test_a_liftoff_without_a_jump_is_not_reported_as_never_leaving_the_ground() -> None:
+    from terrain_jump.cli.simulate import format_report
+
+    text = format_report(_summary(), terrain="rigid", source="x", force_limit_n=46.0)
+    assert "left ground:        the foot only (no jump)" in text
+    text = format_report(_summary(events=[], message="the robot never left the ground"),
+                         terrain="rigid", source="x", force_limit_n=46.0)
+    assert "left ground:        no" in text
+
+
+def test_values_beyond_the_task_limits_are_flagged(capsys) -> None:
+    """A 40 mm sine asks for more stroke than the 27.5 mm limit of params/robot.yaml."""
+    limits = load_model_params("rigid").limits
+    assert limits.max_actuator_stroke_m < 0.040
+    code, out, _ = run_cli(capsys, "--command", "sine:amplitude=40mm,frequency=10",
+                           "--terrain", "rigid")
+    assert code == 0
+    stroke_line = next(line for line in out.splitlines() if line.startswith("max stroke"))
+    assert f"BEYOND the limit {limits.max_actuator_stroke_m * 1e3:.2f} mm" in stroke_line
+    code, out, _ = run_cli(capsys, "--command", SINE, "--terrain", "rigid", "--json")
+    data = json.loads(out)
+    assert "max_actuator_stroke_m" not in data["beyond_limits"]  # 20 mm: within the limit
+    assert data["task_limits"]["max_actuator_stroke_m"] == limits.max_actuator_stroke_m
+    code, out, _ = run_cli(capsys, "--command", SINE, "--terrain", "rigid")
+    assert f"(limit {limits.max_actuator_stroke_m * 1e3:.2f} mm)" in out
