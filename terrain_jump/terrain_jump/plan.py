@@ -18,7 +18,11 @@ from terrain_jump.commands import HermiteCommand
 from terrain_jump.errors import PlanFileError
 from terrain_jump.files import atomic_write_text
 
-PLAN_FILE_FORMAT = "terrain_jump.plan/1"
+PLAN_FILE_FORMAT = "terrain_jump.plan/2"
+# Files of format 1 (plans to the apex, before the landing command and its figures)
+# are still read: their landing fields keep the defaults below (no samples after the
+# apex: the command holds its apex value, as it did).
+OLD_PLAN_FILE_FORMATS = ("terrain_jump.plan/1",)
 
 # Per-node arrays, all the same length as `time`.
 NODE_ARRAYS: tuple[str, ...] = (
@@ -34,6 +38,14 @@ NODE_ARRAYS: tuple[str, ...] = (
     "motor_force",
     "ground_force",
 )
+# The command after the apex (landing and settling), all the same length.
+LANDING_ARRAYS: tuple[str, ...] = ("landing_time", "landing_z_d", "landing_zdot_d")
+# The fields format 2 added (absent from format-1 files).
+_FORMAT_2_FIELDS = frozenset({
+    *LANDING_ARRAYS, "landing_touchdown_time_s", "landing_touchdowns",
+    "landing_peak_motor_force_n", "landing_peak_ground_force_n", "rest_time_s",
+    "settled_stroke_m", "settled_rod_height_m", "settled_foot_height_m",
+})
 
 
 @dataclass
@@ -72,6 +84,19 @@ class Plan:
     warm_start_from: str = ""
     stamp_unix_s: float = 0.0
     parameters_yaml: str = ""
+    # The whole jump: the command after the apex (samples strictly after apex_time_s;
+    # empty: the command holds its apex value) and the predicted landing and rest.
+    landing_time: list[float] = field(default_factory=list)  # [s]
+    landing_z_d: list[float] = field(default_factory=list)  # [m]
+    landing_zdot_d: list[float] = field(default_factory=list)  # [m/s]
+    landing_touchdown_time_s: float = 0.0  # [s] first touchdown after the apex (0: none)
+    landing_touchdowns: int = 0  # touchdowns after the apex until rest (1: no bounce)
+    landing_peak_motor_force_n: float = 0.0  # [N] peak |F_m| from touchdown to rest
+    landing_peak_ground_force_n: float = 0.0  # [N] peak ground force after the impact
+    rest_time_s: float = 0.0  # [s] at rest from then on (0: not planned to rest)
+    settled_stroke_m: float = 0.0  # [m] z_m - z_r at rest
+    settled_rod_height_m: float = 0.0  # [m] z_r at rest (0 = its rest height at the start)
+    settled_foot_height_m: float = 0.0  # [m] z_f at rest (below 0: sunk into grains)
 
     def validate(self) -> None:
         """Raise PlanFileError unless the command samples are executable."""
@@ -95,6 +120,21 @@ class Plan:
                 f"plan {self.id!r}: times must be strictly increasing, but time[{k + 1}] = "
                 f"{float(t[k + 1])!r} s follows time[{k}] = {float(t[k])!r} s"
             )
+        m = len(self.landing_time)
+        for name in LANDING_ARRAYS:
+            values = getattr(self, name)
+            if len(values) != m:
+                raise PlanFileError(
+                    f"plan {self.id!r}: '{name}' has {len(values)} samples, "
+                    f"'landing_time' has {m}")
+            if not all(math.isfinite(v) for v in values):
+                raise PlanFileError(f"plan {self.id!r}: '{name}' has a NaN or infinite value")
+        if m:
+            lt = np.asarray(self.landing_time)
+            if lt[0] <= t[-1] or np.any(np.diff(lt) <= 0.0):
+                raise PlanFileError(
+                    f"plan {self.id!r}: landing times must be strictly increasing and after "
+                    f"the last node ({float(t[-1])!r} s)")
         if len(self.phase_names) != len(self.phase_start_index):
             raise PlanFileError(
                 f"plan {self.id!r}: {len(self.phase_names)} phase names but "
@@ -108,12 +148,20 @@ class Plan:
 
     def command(self) -> HermiteCommand:
         """The actuator command this plan asks for: the cubic Hermite curve through
-        (time, z_d, zdot_d), which is also what the drive's PVT mode interpolates.
+        (time, z_d, zdot_d) and on through the landing samples after the apex, which
+        is also what the drive's PVT mode interpolates.
 
         Raises :class:`~terrain_jump.errors.CommandError` for samples no command can
         follow (unequal lengths, NaN, times not increasing).
         """
-        return HermiteCommand.from_samples(self.time, self.z_d, self.zdot_d)
+        return HermiteCommand.from_samples(
+            [*self.time, *self.landing_time], [*self.z_d, *self.landing_z_d],
+            [*self.zdot_d, *self.landing_zdot_d])
+
+    @property
+    def whole_jump(self) -> bool:
+        """True when the plan goes on past the apex to a landing and rest."""
+        return bool(self.landing_time) and self.rest_time_s > 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON dictionary (with a format tag)."""
@@ -125,11 +173,14 @@ class Plan:
         if not isinstance(data, dict):
             raise PlanFileError(f"{source}: a plan must be a JSON object")
         fmt = data.get("format")
-        if fmt != PLAN_FILE_FORMAT:
+        if fmt != PLAN_FILE_FORMAT and fmt not in OLD_PLAN_FILE_FORMATS:
             raise PlanFileError(
-                f"{source}: 'format' is {fmt!r}, expected {PLAN_FILE_FORMAT!r}"
+                f"{source}: 'format' is {fmt!r}, expected {PLAN_FILE_FORMAT!r} "
+                f"(or the older {', '.join(map(repr, OLD_PLAN_FILE_FORMATS))})"
             )
         known = {f.name for f in fields(cls)}
+        if fmt != PLAN_FILE_FORMAT:  # an older file cannot have the newer fields
+            known -= _FORMAT_2_FIELDS
         unknown = sorted(set(data) - known - {"format"})
         if unknown:
             raise PlanFileError(f"{source}: unknown keys {unknown}")
@@ -137,7 +188,7 @@ class Plan:
             plan = cls(**{k: v for k, v in data.items() if k in known})
         except TypeError as exc:
             raise PlanFileError(f"{source}: {exc}") from None
-        for name in NODE_ARRAYS:
+        for name in (*NODE_ARRAYS, *LANDING_ARRAYS):
             values = getattr(plan, name)
             if not isinstance(values, list) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
@@ -162,6 +213,14 @@ _SUMMARY_FIELDS = {
     "plan_id": "id",
     "liftoff_time_s": "liftoff_time_s",
     "apex_time_s": "apex_time_s",
+    "landing_touchdown_time_s": "landing_touchdown_time_s",
+    "landing_touchdowns": "landing_touchdowns",
+    "landing_peak_motor_force_n": "landing_peak_motor_force_n",
+    "landing_peak_ground_force_n": "landing_peak_ground_force_n",
+    "rest_time_s": "rest_time_s",
+    "settled_stroke_m": "settled_stroke_m",
+    "settled_rod_height_m": "settled_rod_height_m",
+    "settled_foot_height_m": "settled_foot_height_m",
 }
 
 

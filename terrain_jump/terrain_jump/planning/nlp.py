@@ -62,7 +62,7 @@ FloatArray = NDArray[np.float64]
 
 # Bumped whenever the NLP's variables or constraints change meaning, so stored
 # solutions of an older formulation are never used as warm starts.
-FORMULATION_VERSION = "f5"
+FORMULATION_VERSION = "f6"
 LOAD_MARGIN_N = 0.5  # keeps interior contact nodes off their boundaries (no grazing hops)
 # Keeps a held foot's load below the grains' yield force at interior hold nodes (the
 # values of these margins were chosen by measurement: bench/README.md, "NLP constants").
@@ -201,6 +201,11 @@ class JumpNLP:
 
         force_rows: list[int] = []
         stroke_rows: list[int] = []
+        # Midpoint contact rows and the margins inside their bounds (scaled units),
+        # which a correcting re-solve widens (contact_scale of solve()).
+        contact_rows: list[int] = []
+        contact_lo_margin: list[float] = []
+        contact_hi_margin: list[float] = []
 
         def add(expr: Any, lo: float, hi: float, scale: float = 1.0) -> None:
             g.append(expr / scale)
@@ -238,6 +243,49 @@ class JumpNLP:
             return dyn_cache[key]
 
         takeoff_node = self.phase_start[-1]
+
+        def margin_row(expr: Any, lo: float, hi: float, lo_margin: float = 0.0,
+                       hi_margin: float = 0.0, scale: float = 1.0) -> None:
+            """A contact row whose margins (inside [lo, hi]) the planner may widen."""
+            contact_lo_margin.append(lo_margin / scale)
+            contact_hi_margin.append(hi_margin / scale)
+            contact_rows.append(len(g))
+            add(expr, lo + lo_margin, hi - hi_margin, scale)
+
+        def contact_mid(i: int, phase: str, a: int, b: int, x_mid: list[Any]) -> None:
+            """Contact conditions at the midpoint of interval a..b of phase i.
+
+            Midpoints keep the interior nodes' margins, except where the interval
+            touches a node pinned to that condition's boundary (takeoff, the rest
+            state on the grains' yield force, a yield, a foot stopping): there only
+            the condition's sign is kept.
+            """
+            j0, j1 = self.phase_start[i], self.phase_start[i] + self.n - 1
+            load = model.ground_load(p, x_mid)
+            if phase == "stance":
+                margin = LOAD_MARGIN_N if b != j1 else 0.0
+                margin_row(load, 0.0, math.inf, margin)
+            elif phase == "hold":
+                assert am is not None
+                after_thrust = "penetration" in self.phases[:i]
+                next_phase = self.phases[i + 1]
+                low = 0.0 if (b == j1 and next_phase == "flight") else LOAD_MARGIN_N
+                yield_pinned = (a == j0 and i == 0) or (b == j1 and next_phase == "penetration")
+                yield_margin = (
+                    0.0 if yield_pinned
+                    else YIELD_MARGIN_AFTER_THRUST_N if after_thrust else YIELD_MARGIN_N
+                )
+                # The foot is still, so the depth is the node's.
+                static = model.granular_static_force(robot, am, -xs[a][4])
+                margin_row(load, 0.0, math.inf, low)
+                margin_row(static - load, 0.0, math.inf, yield_margin)
+            elif phase == "penetration":
+                interior = a != j0 and b != j1
+                speed = PENETRATION_MIN_SPEED_M_PER_S if interior else 0.0
+                margin_row(x_mid[5], -math.inf, 0.0, 0.0, speed, _STATE_SCALE[5])
+            elif phase == "flight":
+                margin_row(x_mid[4] - xs[takeoff_node][4], 0.0, math.inf, 0.0, 0.0, 0.01)
+
         for i, phase in enumerate(self.phases):
             j0 = self.phase_start[i]
             nodes = range(j0, j0 + self.n)
@@ -279,6 +327,9 @@ class JumpNLP:
                 add(mid_forces.motor, -force_limit, force_limit, 10.0)
                 stroke_rows.append(len(g))
                 add(x_mid[0] - x_mid[2], -stroke_limit, stroke_limit, 0.01)
+                # The phase's contact conditions between nodes too: a trajectory that
+                # meets them only at the nodes lifts off or lands between them.
+                contact_mid(i, phase, a, b, x_mid)
                 ra = xs[a][1] - xs[a][3]
                 rb = xs[b][1] - xs[b][3]
                 objective += 0.5 * h * (ra**2 + rb**2)
@@ -299,7 +350,7 @@ class JumpNLP:
                     if last:
                         add(load, 0.0, 0.0, 1.0)
                     elif not first or i > 0:
-                        add(load, LOAD_MARGIN_N, math.inf, 1.0)
+                        margin_row(load, 0.0, math.inf, LOAD_MARGIN_N)
                 elif phase == "hold":
                     assert am is not None
                     static = model.granular_static_force(robot, am, -x[4])
@@ -315,10 +366,10 @@ class JumpNLP:
                         add(load, 0.0, 0.0, 1.0)
                     elif foot_at_rest:  # the static force is a number: one two-sided row
                         static_n = float(model.granular_static_force(robot, am, -self.rest[4]))
-                        add(load, low, static_n - yield_margin, 1.0)
+                        margin_row(load, 0.0, static_n, low, yield_margin)
                     else:
-                        add(load, low, math.inf, 1.0)
-                        add(static - load, yield_margin, math.inf, 1.0)
+                        margin_row(load, 0.0, math.inf, low)
+                        margin_row(static - load, 0.0, math.inf, yield_margin)
                 elif phase == "penetration":
                     assert am is not None
                     if not first and not last:  # ddot >= min speed, as a bound on zdot_f
@@ -346,6 +397,9 @@ class JumpNLP:
         self.g_scale = np.array(g_scale)
         self.force_rows = np.array(force_rows)
         self.stroke_rows = np.array(stroke_rows)
+        self.contact_rows = np.array(contact_rows, dtype=int)
+        self.contact_lo_margin = np.array(contact_lo_margin)
+        self.contact_hi_margin = np.array(contact_hi_margin)
         nlp = {"x": w, "p": target, "f": objective, "g": ca.vertcat(*g)}
         self._nlp = nlp
         # Unscaled outputs at every node, for the plan.
@@ -443,13 +497,18 @@ class JumpNLP:
             self._solvers[key] = ca.nlpsol("jump", "ipopt", self._nlp, opts)
         return self._solvers[key]
 
-    def _scaled_bounds(self, bounds: FloatArray, limit_scale: tuple[float, float]) -> FloatArray:
+    def _scaled_bounds(self, bounds: FloatArray, limit_scale: tuple[float, float],
+                       contact_scale: float = 1.0, *, upper: bool) -> FloatArray:
         force_scale, stroke_scale = limit_scale
-        if force_scale == 1.0 and stroke_scale == 1.0:
+        if force_scale == 1.0 and stroke_scale == 1.0 and contact_scale == 1.0:
             return bounds
         out = bounds.copy()
         out[self.force_rows] *= force_scale
         out[self.stroke_rows] *= stroke_scale
+        if contact_scale != 1.0:  # widen each contact margin by the factor
+            margin = self.contact_hi_margin if upper else self.contact_lo_margin
+            sign = -1.0 if upper else 1.0
+            out[self.contact_rows] += sign * (contact_scale - 1.0) * margin
         return out
 
     def zero_guess(self) -> FloatArray:
@@ -470,12 +529,15 @@ class JumpNLP:
         max_iter: int = 1000,
         time_limit_s: float = 5.0,
         limit_scale: tuple[float, float] = (1.0, 1.0),
+        contact_scale: float = 1.0,
     ) -> NLPSolution:
         """Solve for one hop height; ``guess`` = (primal, lam_x, lam_g) warm-starts IPOPT.
 
         ``limit_scale`` = (force, stroke) factors (<= 1) tightening the force and
         stroke limits of this solve (the planner's correction when the executed
-        trajectory overshoots a limit between nodes).
+        trajectory overshoots a limit between nodes). ``contact_scale`` (>= 1) widens
+        the margins of the contact conditions (the correction when the executed
+        trajectory makes a contact change the schedule does not have).
         """
         if guess is not None and not self.accepts(guess):
             guess = None  # a solution of another formulation: start cold instead
@@ -484,8 +546,8 @@ class JumpNLP:
             "p": target_height_m,
             "lbx": self.lbw,
             "ubx": self.ubw,
-            "lbg": self._scaled_bounds(self.lbg, limit_scale),
-            "ubg": self._scaled_bounds(self.ubg, limit_scale),
+            "lbg": self._scaled_bounds(self.lbg, limit_scale, contact_scale, upper=False),
+            "ubg": self._scaled_bounds(self.ubg, limit_scale, contact_scale, upper=True),
         }
         if guess is None:
             args["x0"] = self.zero_guess()

@@ -12,18 +12,26 @@ the executor and experiments can run one of them alone:
    IPOPT status mapped to a :class:`~terrain_jump.planning.outcome.PlanStatus`;
 3. :func:`verify_solution`: the solution's command executed in the forward simulator
    (the same model, integrated adaptively to 1e-6 instead of by the trapezoidal
-   rule, with no current limit), giving the hop's miss and the peak force and stroke
-   between nodes;
-4. :func:`correct_aim`: when the hop misses by more than ``VERIFY_TOLERANCE`` or a
-   limit is overshot, the NLP's target shifted by the miss and its limits tightened
-   by the overshoot (the trapezoidal rule at 31 nodes per phase is off by 1-3 % in
-   hop height, which this removes), for a warm re-solve;
-5. :func:`package_plan`: a :class:`terrain_jump.plan.Plan` with the predicted states,
-   forces, solver statistics and the parameter set used.
+   rule, with no current limit), giving the hop's miss, the peak force and stroke
+   between nodes, and the events up to the apex, which must be exactly the phase
+   schedule's (:func:`expected_events`: no lift-off or landing between nodes);
+4. :func:`correct_aim`: when the hop misses by more than ``VERIFY_TOLERANCE``, a
+   limit is overshot or the events differ from the schedule, the NLP's target shifted
+   by the miss, its limits tightened by the overshoot and its contact margins widened
+   (the trapezoidal rule at 31 nodes per phase is off by 1-3 % in hop height, which
+   this removes), for a warm re-solve;
+5. :func:`plan_landing` (once verified): the command after the apex, to a landing and
+   rest, chosen among a few candidates by running the whole jump in the simulator
+   (no current limit) through the landing until the robot is at rest; it must keep
+   the force, stroke and rod-foot limits all the way (else VERIFICATION_FAILED);
+6. :func:`package_plan`: a :class:`terrain_jump.plan.Plan` with the predicted states,
+   forces, the command after the apex with the predicted landing and rest, solver
+   statistics and the parameter set used.
 """
 
 from __future__ import annotations
 
+import math
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -48,6 +56,8 @@ __all__ = [
     "Aim",
     "CorrectionInput",
     "GuessInput",
+    "Landing",
+    "LandingInput",
     "Neighbour",
     "PackageInput",
     "PlanOutcome",
@@ -57,10 +67,13 @@ __all__ = [
     "Verification",
     "VerifyInput",
     "correct_aim",
+    "events_to_apex",
+    "expected_events",
     "initial_guess",
     "out_of_range",
     "package_plan",
     "plan_jump",
+    "plan_landing",
     "solve_nlp",
     "verify_solution",
 ]
@@ -72,8 +85,20 @@ MAX_CORRECTIONS = 3
 VERIFY_RTOL = 1e-6
 VERIFY_ATOL = 1e-10
 LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
+# Factor widening the contact margins of the next solve when the executed trajectory
+# makes a contact change that is not in the phase schedule (a lift-off between nodes).
+CONTACT_WIDENING = 3.0
+
+# The event each phase change of a schedule must simulate as (the simulator's names).
+_PHASE_CHANGE_EVENTS = {
+    ("stance", "flight"): "liftoff",
+    ("hold", "flight"): "liftoff",
+    ("hold", "penetration"): "yield",
+    ("penetration", "hold"): "foot_stopped",
+}
 
 Guess = tuple[np.ndarray, np.ndarray, np.ndarray]  # primal, lam_x, lam_g of an NLP solution
+FloatList = list[float]
 
 
 # --- refusal before any solve ----------------------------------------------------------
@@ -154,6 +179,7 @@ class Aim:
 
     nlp_target_m: float
     limit_scale: tuple[float, float] = (1.0, 1.0)
+    contact_scale: float = 1.0  # >= 1: widens the NLP's contact margins
 
 
 @dataclass(frozen=True)
@@ -191,6 +217,7 @@ def solve_nlp(step: SolveInput) -> Solved:
     solution = step.problem.solve(
         step.aim.nlp_target_m, guess=step.guess, max_iter=step.max_iter,
         time_limit_s=step.time_limit_s, limit_scale=step.aim.limit_scale,
+        contact_scale=step.aim.contact_scale,
     )
     build_time_s = time.perf_counter() - t0 - solution.solve_time_s
     if solution.success:
@@ -228,6 +255,14 @@ class Verification:
     force_excess: float  # peak |F_m| up to the apex over its limit (> 1: overshot)
     stroke_excess: float  # peak |z_m - z_r| up to the apex over its limit
     time_s: float = 0.0  # wall-clock time of the simulation
+    # The simulated events up to the jump's apex, and those the phase schedule makes.
+    events: tuple[str, ...] = ()
+    expected_events: tuple[str, ...] = ()
+
+    @property
+    def events_match(self) -> bool:
+        """True when the executed contact changes are exactly the planned phases'."""
+        return self.events == self.expected_events
 
     @property
     def miss_m(self) -> float:
@@ -243,7 +278,29 @@ class Verification:
     def passed(self) -> bool:
         """True when the hop is within VERIFY_TOLERANCE of its target, within the limits."""
         return (abs(self.miss_m) <= VERIFY_TOLERANCE * self.target_apex_height_m
-                and self.within_limits)
+                and self.within_limits and self.events_match)
+
+
+def expected_events(phases: list[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """The simulator's events a phase schedule makes up to its apex: one per phase change
+    (``liftoff``, ``yield``, ``foot_stopped``), then ``apex``."""
+    names = []
+    for before, after in zip(phases, phases[1:]):
+        if (before, after) not in _PHASE_CHANGE_EVENTS:
+            raise ValueError(f"no simulator event for the phase change {before} -> {after}")
+        names.append(_PHASE_CHANGE_EVENTS[(before, after)])
+    return (*names, "apex")
+
+
+def events_to_apex(simulation: SimulationResult) -> tuple[str, ...]:
+    """The names of a run's events up to and including the jump's apex (all of them
+    when it has none)."""
+    names = []
+    for event in simulation.events:
+        names.append(event.name)
+        if event.name == "apex":
+            break
+    return tuple(names)
 
 
 def verify_solution(step: VerifyInput) -> Verification:
@@ -266,7 +323,175 @@ def verify_solution(step: VerifyInput) -> Verification:
         force_excess=force / params.limits.max_motor_force_n,
         stroke_excess=stroke / params.limits.max_actuator_stroke_m,
         time_s=time.perf_counter() - t0,
+        events=events_to_apex(simulation),
+        expected_events=expected_events(params.terrain.phase_schedule),
     )
+
+
+# --- stage 3b: landing ---------------------------------------------------------------------
+
+# The landing command (after the apex). z_d is the extension the drive tracks; at rest it
+# is 0, the posture the jump started from, which leaves the whole stroke both ways.
+# Before touchdown the actuator extends to +pre (the motor high on the rod); from
+# touchdown it retracts smoothly to -post over `retract` seconds, so the motor keeps
+# falling while the spring stops the rod and the drive brakes it over the stroke instead
+# of through the spring (which bounces the robot off the ground), then holds and
+# returns slowly to 0. Candidates (pre [m], post [m], retract [s], start of the retraction
+# relative to touchdown [s]), tried in order; a few give a landing without a bounce on
+# rigid ground (measured on 30-100 mm plans).
+LANDING_CANDIDATES: tuple[tuple[float, float, float, float], ...] = (
+    (0.015, 0.010, 0.05, 0.0),
+    (0.020, 0.000, 0.05, 0.0),
+    (0.015, 0.020, 0.08, -0.01),
+    (0.020, 0.010, 0.05, 0.0),
+    (0.020, 0.000, 0.05, -0.01),
+    (0.015, 0.010, 0.08, -0.01),
+)
+# The extension is reached at this fraction of the foot's fall from the apex (before
+# touchdown, so the drive has settled on it when the foot hits).
+LANDING_PRE_FRACTION = 0.6
+LANDING_HOLD_S = 0.05  # the retracted posture is held this long
+LANDING_RETURN_S = 0.3  # then the return to z_d = 0 (slow: 0.1 m/s at most)
+# A candidate is screened over this long after its command's end (bounces come within
+# it); the one chosen is then run to rest.
+LANDING_SCREEN_S = 0.4
+# The landing command's speed bound [m/s]: below what the planner's own plans command
+# before the apex (0.3-1.3 m/s over the paper's ranges), so the drive follows it.
+LANDING_MAX_SPEED_M_PER_S = 1.0
+
+
+@dataclass(frozen=True)
+class LandingInput:
+    """A verified solution whose command goes on from its apex to a landing and rest."""
+
+    params: ModelParams
+    solution: nlp.NLPSolution
+
+
+@dataclass(frozen=True)
+class Landing:
+    """The command after the apex and how the whole jump does with it, run to rest."""
+
+    time_s: FloatList  # samples after the apex
+    z_d: FloatList
+    zdot_d: FloatList
+    simulation: SimulationResult | None  # the chosen candidate, run to rest
+    landings: int  # touchdowns after the apex (1: no bounce)
+    force_excess: float  # peak |F_m| after the apex over its limit
+    stroke_excess: float  # peak |z_m - z_r| after the apex over its limit
+    rod_foot_excess: float  # min rod-foot distance's limit over the min after the apex
+    candidate: int = -1  # index into LANDING_CANDIDATES
+    time_taken_s: float = 0.0
+
+    @property
+    def within_limits(self) -> bool:
+        """True when force, stroke and rod-foot distance hold through landing and rest."""
+        return max(self.force_excess, self.stroke_excess, self.rod_foot_excess) <= 1.0
+
+    @property
+    def settled(self) -> bool:
+        """True when the whole jump comes to rest."""
+        return self.simulation is not None and self.simulation.settled
+
+    @property
+    def passed(self) -> bool:
+        """Within the limits and at rest."""
+        return self.within_limits and self.settled
+
+
+def _pre_landing_time(params: ModelParams, solution: nlp.NLPSolution) -> float:
+    """When the extension before touchdown is reached: PRE_FRACTION of the foot's
+    ballistic fall from its apex height to the ground (the NLP's apex state)."""
+    st = solution.states
+    takeoff = solution.phase_start_index[-1]
+    drop = max(float(st[4, -1] - st[4, takeoff]), 1e-4)
+    fall = math.sqrt(2.0 * drop / params.robot.gravity_m_per_s2)
+    return float(solution.time_s[-1]) + LANDING_PRE_FRACTION * fall
+
+
+def _landing_samples(
+    t_pre: float, touchdown_s: float | None, candidate: tuple[float, float, float, float]
+) -> tuple[FloatList, FloatList, FloatList]:
+    """The samples after the apex; without a touchdown only the extension, held."""
+    pre, post, retract, start = candidate
+    if touchdown_s is None:
+        return [t_pre], [pre], [0.0]
+    t_retract = max(touchdown_s + start, t_pre + 1e-3)
+    t_down = t_retract + retract
+    t_hold = t_down + LANDING_HOLD_S
+    t_back = t_hold + LANDING_RETURN_S
+    return ([t_pre, t_retract, t_down, t_hold, t_back], [pre, pre, -post, -post, 0.0],
+            [0.0] * 5)
+
+
+def _whole_command(solution: nlp.NLPSolution,
+                   samples: tuple[FloatList, FloatList, FloatList]) -> HermiteCommand:
+    t, z, v = samples
+    return HermiteCommand.from_samples(
+        np.concatenate([solution.time_s, t]), np.concatenate([solution.command[0], z]),
+        np.concatenate([solution.command[1], v]))
+
+
+def _landing_figures(params: ModelParams, sim: SimulationResult, apex_s: float
+                     ) -> tuple[int, float, float, float]:
+    after = sim.time_s >= apex_s
+    limits = params.limits
+    stroke = np.abs(sim.state("z_m") - sim.state("z_r"))[after]
+    rod_foot = (sim.state("z_r") - sim.state("z_f"))[after]
+    landings = sum(1 for e in sim.events if e.name == "landing" and e.time_s > apex_s)
+    return (landings,
+            float(np.max(np.abs(sim.motor_force_n[after]))) / limits.max_motor_force_n,
+            float(np.max(stroke)) / limits.max_actuator_stroke_m,
+            limits.min_rod_foot_distance_m / max(float(np.min(rod_foot)), 1e-12))
+
+
+def plan_landing(step: LandingInput) -> Landing:
+    """Choose the command after the apex: each candidate of LANDING_CANDIDATES is
+    simulated (without the current limit, so a force beyond it shows) through its
+    landing; the first that lands once (no bounce) within the force, stroke and rod-foot
+    limits is taken, else the one within the limits with the fewest touchdowns and the
+    lowest peak force. The choice is then run to rest. Candidates whose command after
+    the apex would be faster than LANDING_MAX_SPEED_M_PER_S are skipped."""
+    params, solution = step.params, step.solution
+    t0 = time.perf_counter()
+    apex = float(solution.time_s[-1])
+    speed_limit = LANDING_MAX_SPEED_M_PER_S
+    t_pre = _pre_landing_time(params, solution)
+    touchdowns: dict[float, float | None] = {}
+    best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList]] | None = None
+    for index, candidate in enumerate(LANDING_CANDIDATES):
+        pre = candidate[0]
+        if pre not in touchdowns:  # touchdown with this extension held
+            probe = _landing_samples(t_pre, None, candidate)
+            run = simulate(params, _whole_command(solution, probe), rtol=VERIFY_RTOL,
+                           atol=VERIFY_ATOL, saturate_current=False, post_apex_s=1.0)
+            touchdowns[pre] = next((e.time_s for e in run.events
+                                    if e.name == "landing" and e.time_s > apex), None)
+        samples = _landing_samples(t_pre, touchdowns[pre], candidate)
+        command = _whole_command(solution, samples)
+        t_fine = np.linspace(apex, samples[0][-1], 400)
+        if float(np.max(np.abs(command.evaluate(t_fine)[1]))) > speed_limit:
+            continue
+        screen = simulate(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
+                          saturate_current=False, until="rest",
+                          max_rest_wait_s=LANDING_SCREEN_S)
+        landings, force, stroke, rod_foot = _landing_figures(params, screen, apex)
+        inside = max(force, stroke, rod_foot) <= 1.0
+        key = (0.0 if inside else 1.0, float(landings), force)
+        if best is None or key < best[0]:
+            best = (key, index, samples)
+        if inside and landings == 1:
+            break
+    if best is None:  # every candidate too fast: hold the apex command (as before)
+        empty: FloatList = []
+        return Landing(empty, empty, empty, None, 0, math.inf, math.inf, math.inf,
+                       time_taken_s=time.perf_counter() - t0)
+    _, index, samples = best
+    whole = simulate(params, _whole_command(solution, samples), rtol=VERIFY_RTOL,
+                     atol=VERIFY_ATOL, saturate_current=False, until="rest")
+    landings, force, stroke, rod_foot = _landing_figures(params, whole, apex)
+    return Landing(samples[0], samples[1], samples[2], whole, landings, force, stroke,
+                   rod_foot, index, time.perf_counter() - t0)
 
 
 # --- stage 4: correct --------------------------------------------------------------------
@@ -283,14 +508,18 @@ class CorrectionInput:
 def correct_aim(step: CorrectionInput) -> Aim:
     """The next solve's aim: the NLP's target shifted by the simulated miss, and each
     limit that was overshot between nodes tightened by the overshoot (and a little
-    more, LIMIT_BACKOFF)."""
+    more, LIMIT_BACKOFF), and the contact margins widened by CONTACT_WIDENING when the
+    executed events differ from the phase schedule's."""
     v = step.verification
     force_scale, stroke_scale = step.aim.limit_scale
     if v.force_excess > 1.0:
         force_scale = force_scale / v.force_excess * LIMIT_BACKOFF
     if v.stroke_excess > 1.0:
         stroke_scale = stroke_scale / v.stroke_excess * LIMIT_BACKOFF
-    return Aim(step.aim.nlp_target_m - v.miss_m, (force_scale, stroke_scale))
+    contact_scale = step.aim.contact_scale
+    if not v.events_match:
+        contact_scale *= CONTACT_WIDENING
+    return Aim(step.aim.nlp_target_m - v.miss_m, (force_scale, stroke_scale), contact_scale)
 
 
 # --- stage 5: package --------------------------------------------------------------------
@@ -304,6 +533,7 @@ class PackageInput:
     solution: nlp.NLPSolution
     target_apex_height_m: float
     verification: Verification | None = None  # None: unverified, the NLP's own hop predicts
+    landing: Landing | None = None  # None: the command ends at the apex (holds its value)
     solve_time_s: float = 0.0  # IPOPT time of all solves
     iterations: int = 0  # of all solves
     warm_start_from: str = ""
@@ -325,6 +555,7 @@ def package_plan(step: PackageInput) -> Plan:
         f"{uuid.uuid4().hex[:8]}"
     )
     liftoff_index = solution.phase_start_index[-1]
+    whole = _whole_jump_fields(step.landing)
     return Plan(
         id=plan_id,
         terrain=params.terrain.name,
@@ -353,7 +584,36 @@ def package_plan(step: PackageInput) -> Plan:
         warm_start_from=step.warm_start_from,
         stamp_unix_s=time.time(),
         parameters_yaml=params.to_yaml(),
+        **whole,  # type: ignore[arg-type]
     )
+
+
+def _whole_jump_fields(landing: Landing | None) -> dict[str, object]:
+    """The Plan fields of the command after the apex and its predicted landing and rest."""
+    if landing is None or not landing.time_s:
+        return {}
+    t, z, v = list(landing.time_s), list(landing.z_d), list(landing.zdot_d)
+    sim = landing.simulation
+    out: dict[str, object] = {}
+    if sim is not None and sim.rest_time_s is not None:
+        if sim.rest_time_s > t[-1]:  # the plan holds its posture until the robot is at rest
+            t, z, v = [*t, float(sim.rest_time_s)], [*z, z[-1]], [*v, 0.0]
+        settled = sim.settled_state()
+        assert settled is not None
+        motor, ground = sim.landing_peaks()
+        out.update(
+            landing_touchdown_time_s=float(sim.landing_time_s or 0.0),
+            landing_touchdowns=int(landing.landings),
+            landing_peak_motor_force_n=motor,
+            landing_peak_ground_force_n=ground,
+            rest_time_s=float(sim.rest_time_s),
+            settled_stroke_m=settled["stroke_m"],
+            settled_rod_height_m=settled["rod_height_m"],
+            settled_foot_height_m=settled["foot_height_m"],
+        )
+    out.update(landing_time=[float(x) for x in t], landing_z_d=[float(x) for x in z],
+               landing_zdot_d=[float(x) for x in v])
+    return out
 
 
 # --- the pipeline --------------------------------------------------------------------------
@@ -428,6 +688,7 @@ def plan_jump(
     what = f"{target_apex_height_m * 1e3:.1f} mm on {params.terrain.name}"
     current = begin.guess
     verification: Verification | None = None
+    landing: Landing | None = None
     while True:
         solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s))
         tally.add(solved)
@@ -440,7 +701,12 @@ def plan_jump(
                                                    target_apex_height_m))
         tally.timings[f"verify_{tally.corrections}"] = verification.time_s
         if verification.passed:
-            break
+            landing = plan_landing(LandingInput(params, solved.solution))
+            tally.timings[f"landing_{tally.corrections}"] = landing.time_taken_s
+            if landing.passed:
+                break
+            return tally.outcome(PlanStatus.VERIFICATION_FAILED,
+                                 _no_landing(params, what, landing), solved, verification)
         if tally.corrections >= MAX_CORRECTIONS or verification.hop_height_m is None:
             return tally.outcome(PlanStatus.VERIFICATION_FAILED,
                                  _missed(params, what, verification, tally.corrections),
@@ -456,7 +722,7 @@ def plan_jump(
                 f"in simulation (IPOPT: Maximum_WallTime_Exceeded)", solved, verification)
 
     plan = package_plan(PackageInput(
-        params, solved.solution, target_apex_height_m, verification,
+        params, solved.solution, target_apex_height_m, verification, landing,
         solve_time_s=tally.solve_time_s, iterations=tally.iterations,
         warm_start_from=begin.source if begin.warm else "",
     ))
@@ -467,12 +733,32 @@ def plan_jump(
 
 def _missed(params: ModelParams, what: str, verification: Verification, corrections: int) -> str:
     limits = params.limits
+    events = "" if verification.events_match else (
+        f"; its simulated events {', '.join(verification.events) or 'none'} differ from the "
+        f"phase schedule's {', '.join(verification.expected_events)}")
     return (
         f"the plan for {what} reaches {(verification.hop_height_m or 0.0) * 1e3:.2f} mm in "
         f"simulation after {corrections} corrections"
         f" (peak force {verification.force_excess * limits.max_motor_force_n:.1f} N, "
         f"stroke {verification.stroke_excess * limits.max_actuator_stroke_m * 1e3:.1f} mm)"
+        f"{events}"
     )
+
+
+def _no_landing(params: ModelParams, what: str, landing: Landing) -> str:
+    limits = params.limits
+    if landing.simulation is None:
+        return (f"the plan for {what} hits its target, but no landing command after the "
+                f"apex stays within {LANDING_MAX_SPEED_M_PER_S:g} m/s")
+    if not landing.within_limits:
+        return (
+            f"the plan for {what} hits its target, but no landing command keeps the limits "
+            f"through landing (best: peak force "
+            f"{landing.force_excess * limits.max_motor_force_n:.1f} N, stroke "
+            f"{landing.stroke_excess * limits.max_actuator_stroke_m * 1e3:.1f} mm, "
+            f"rod-foot distance "
+            f"{limits.min_rod_foot_distance_m / landing.rod_foot_excess * 1e3:.1f} mm)")
+    return f"the plan for {what} hits its target, but the robot does not come to rest"
 
 
 def _planned(what: str, plan: Plan, tally: _Tally, warm: bool) -> str:

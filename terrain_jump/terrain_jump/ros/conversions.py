@@ -14,7 +14,7 @@ from builtin_interfaces.msg import Time
 from terrain_msgs.msg import JumpPlan
 from terrain_msgs.srv import PlanJump
 
-from terrain_jump.plan import NODE_ARRAYS, Plan
+from terrain_jump.plan import LANDING_ARRAYS, NODE_ARRAYS, Plan
 
 #: Plan field -> JumpPlan field, for every field but the stamp (converted
 #: between Plan.stamp_unix_s [s since the epoch] and JumpPlan.stamp).
@@ -32,10 +32,20 @@ SCALAR_FIELDS: tuple[tuple[str, str], ...] = (
     ("objective", "objective"),
     ("warm_start_from", "warm_start_from"),
     ("parameters_yaml", "parameters_yaml"),
+    ("landing_touchdown_time_s", "landing_touchdown_time"),
+    ("landing_touchdowns", "landing_touchdowns"),
+    ("landing_peak_motor_force_n", "landing_peak_motor_force"),
+    ("landing_peak_ground_force_n", "landing_peak_ground_force"),
+    ("rest_time_s", "rest_time"),
+    ("settled_stroke_m", "settled_stroke"),
+    ("settled_rod_height_m", "settled_rod_height"),
+    ("settled_foot_height_m", "settled_foot_height"),
 )
+_INT_SCALARS = frozenset({"iterations", "landing_touchdowns"})
 
-#: Sequence fields with the same name in both: the plan's per-node arrays.
-FLOAT_ARRAY_FIELDS: tuple[str, ...] = NODE_ARRAYS
+#: Sequence fields with the same name in both: the plan's per-node arrays and its
+#: command after the apex.
+FLOAT_ARRAY_FIELDS: tuple[str, ...] = NODE_ARRAYS + LANDING_ARRAYS
 INT_ARRAY_FIELDS: tuple[str, ...] = ("phase_start_index",)
 STRING_ARRAY_FIELDS: tuple[str, ...] = ("phase_names",)
 
@@ -61,7 +71,7 @@ def plan_to_msg(plan: Plan) -> JumpPlan:
     msg = JumpPlan()
     for core, ros in SCALAR_FIELDS:
         value = getattr(plan, core)
-        if ros == "iterations":
+        if ros in _INT_SCALARS:
             value = int(value)
         elif isinstance(getattr(msg, ros), float):
             value = float(value)

@@ -35,9 +35,17 @@ from terrain_jump.simulation.plant import (
 FloatArray = NDArray[np.float64]
 
 __all__ = [
-    "GRID_POINTS", "MAX_CHUNK_S", "WINDOW_INTERVALS", "SimulationEvent", "SimulationResult",
-    "simulate",
+    "GRID_POINTS", "MAX_CHUNK_S", "MAX_REST_WAIT_S", "REST_SPEED_M_PER_S", "REST_WINDOW_S",
+    "UNTIL_MODES", "WINDOW_INTERVALS", "SimulationEvent", "SimulationResult", "simulate",
 ]
+
+UNTIL_MODES = ("apex", "rest")
+# At rest: every body slower than this [m/s] (1 mm/s: 10 um of motion at the
+# body-on-spring mode's 8 Hz) for REST_WINDOW_S, more than one period of that mode.
+REST_SPEED_M_PER_S = 1e-3
+REST_WINDOW_S = 0.15
+MAX_REST_WAIT_S = 10.0  # [s] after the command's end, then the run gives up
+_REST_STEP_S = 0.05  # advance in steps of this while waiting for rest
 
 
 @dataclass
@@ -65,6 +73,39 @@ class SimulationResult:
     rest_state: list[float]
     message: str = ""
     extra: dict[str, float] = field(default_factory=dict)
+    until: str = "apex"  # how far the run went: "apex" or "rest"
+    landing_time_s: float | None = None  # first touchdown after the jump's apex
+    rest_time_s: float | None = None  # settled from here on (until="rest"), else None
+
+    @property
+    def settled(self) -> bool:
+        """True when a run to rest found the robot at rest."""
+        return self.rest_time_s is not None
+
+    def landing_peaks(self) -> tuple[float, float]:
+        """Peak |F_m| and peak ground force [N] from the landing on (0, 0 without one).
+
+        The ground force is the one the foot's spring and the grains carry after the
+        impact; the impact itself is a reset map (an impulse), not a force sample.
+        """
+        if self.landing_time_s is None:
+            return 0.0, 0.0
+        after = self.time_s >= self.landing_time_s
+        return (float(np.max(np.abs(self.motor_force_n[after]))),
+                float(np.max(self.ground_force_n[after])))
+
+    def settled_state(self) -> dict[str, float] | None:
+        """At rest: the stroke z_m - z_r, the rod's height above its rest height at the
+        start, the foot's height z_f and the spring force [SI], else None."""
+        if self.rest_time_s is None:
+            return None
+        x = self.states[:, -1]
+        return {
+            "stroke_m": float(x[0] - x[2]),
+            "rod_height_m": float(x[2] - self.rest_state[2]),
+            "foot_height_m": float(x[4]),
+            "spring_force_n": float(self.spring_force_n[-1]),
+        }
 
     def state(self, name: str) -> FloatArray:
         """One state's time series by name (``"z_r"``...)."""
@@ -77,6 +118,7 @@ class SimulationResult:
 
     def summary(self) -> dict[str, object]:
         """The figures a person or script wants (JSON-ready)."""
+        peaks = self.landing_peaks()
         return {
             "left_ground": self.left_ground,
             "hop_height_m": self.hop_height_m,
@@ -88,6 +130,14 @@ class SimulationResult:
                 np.max(np.abs(self.state("z_m") - self.state("z_r")))
             ),
             "min_rod_foot_distance_m": float(np.min(self.state("z_r") - self.state("z_f"))),
+            "until": self.until,
+            "landing_time_s": self.landing_time_s,
+            "landing_peak_motor_force_n": peaks[0] if self.landing_time_s is not None
+            else None,
+            "landing_peak_ground_force_n": peaks[1] if self.landing_time_s is not None
+            else None,
+            "rest_time_s": self.rest_time_s,
+            "settled": self.settled_state(),
             "events": [
                 {"time_s": e.time_s, "name": e.name, "from": e.phase_before, "to": e.phase_after}
                 for e in self.events
@@ -108,6 +158,9 @@ def simulate(
     post_apex_s: float = 0.03,
     event_time_tol_s: float = 1e-10,
     max_events: int = 200,
+    until: str = "apex",
+    rest_speed_m_per_s: float = REST_SPEED_M_PER_S,
+    max_rest_wait_s: float = MAX_REST_WAIT_S,
 ) -> SimulationResult:
     """Execute ``command`` open loop from rest on ``params.terrain``.
 
@@ -117,9 +170,24 @@ def simulate(
     ground. Actuator current saturates at the drive's limit when
     ``saturate_current``. A run that reaches ``max_events`` events stops there
     and says so in its message.
+
+    ``until="rest"`` runs on past the apex, through the landing, until the robot is
+    at rest: the command finished, the foot on the ground and every body slower than
+    ``rest_speed_m_per_s`` for :data:`REST_WINDOW_S` (longer than a period of the
+    body-on-spring mode, so a turning point does not count). It gives up (not
+    settled, said in the message) ``max_rest_wait_s`` after the command's end.
     """
     if not (0.0 < rtol < 1.0 and 0.0 < atol < 1.0):
         raise CommandError(f"tolerances must be in (0, 1), got rtol={rtol}, atol={atol}")
+    if until not in UNTIL_MODES:
+        raise CommandError(f"until must be one of {', '.join(UNTIL_MODES)}, got {until!r}")
+    if until == "rest":
+        return _simulate_to_rest(params, command, rtol=rtol, atol=atol,
+                                 saturate_current=saturate_current,
+                                 min_hop_height_m=min_hop_height_m,
+                                 event_time_tol_s=event_time_tol_s, max_events=max_events,
+                                 rest_speed_m_per_s=rest_speed_m_per_s,
+                                 max_rest_wait_s=max_rest_wait_s)
     plant = Plant(
         params, start_position_m=float(command.position_m[0]),
         start_time_s=command.start_time_s, saturate_current=saturate_current, rtol=rtol,
@@ -181,4 +249,97 @@ def simulate(
         rest_state=[float(v) for v in rest],
         message=message,
         extra={"com_rest_m": plant.com_rest_m, "rest_depth_m": -float(rest[4])},
+    )
+
+
+def _simulate_to_rest(
+    params: ModelParams,
+    command: HermiteCommand,
+    *,
+    rtol: float,
+    atol: float,
+    saturate_current: bool,
+    min_hop_height_m: float,
+    event_time_tol_s: float,
+    max_events: int,
+    rest_speed_m_per_s: float,
+    max_rest_wait_s: float,
+) -> SimulationResult:
+    """:func:`simulate` with ``until="rest"``: one run through apex, landing and settling."""
+    plant = Plant(
+        params, start_position_m=float(command.position_m[0]),
+        start_time_s=command.start_time_s, saturate_current=saturate_current, rtol=rtol,
+        atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
+        min_hop_height_m=min_hop_height_m,
+    )
+    plant.append(command.time_s, command.position_m, command.velocity_m_per_s)
+    plant.finish()
+    rest = plant.rest_state
+    t_give_up = command.end_time_s + max_rest_wait_s
+    steps: list[PlantStep] = []
+    quiet_since: float | None = None  # start of the current run of quiet samples
+    rest_time: float | None = None
+    while plant.time_s < t_give_up and plant.halted is None:
+        step = plant.advance_to(min(plant.time_s + _REST_STEP_S, t_give_up), samples=True)
+        steps.append(step)
+        speeds = np.max(np.abs(step.states[[1, 3, 5]]), axis=0)
+        for t, speed, phase in zip(step.time_s, speeds, step.phase):
+            quiet = (speed < rest_speed_m_per_s and phase in model.FOOT_FIXED_PHASES
+                     and t >= command.end_time_s)
+            if not quiet:
+                quiet_since = None
+            elif quiet_since is None:
+                quiet_since = float(t)
+        if quiet_since is not None and plant.time_s - quiet_since >= REST_WINDOW_S:
+            rest_time = quiet_since
+            break
+
+    time_arr = np.concatenate([[command.start_time_s], *(s.time_s for s in steps)])
+    states = np.hstack([rest[:, None], *(s.states for s in steps)])
+    phases = [model.initial_phase(params)] + [ph for s in steps for ph in s.phase]
+    z_d, zdot_d, zddot_d = command.evaluate(time_arr)
+    forces = sample_forces(params, states, phases, (z_d, zdot_d, zddot_d),
+                           saturate_current=saturate_current)
+    apex_time = plant.apex_time_s
+    left_ground = apex_time is not None
+    liftoff = plant.liftoff_time_s
+    hop = rod_peak = None
+    landing = None
+    if left_ground and liftoff is not None:
+        hop = plant.hop_height_m
+        rod_peak = float(np.max(states[2, time_arr >= liftoff]) - rest[2])
+        landing = next((e.time_s for e in plant.events
+                        if e.name == "landing" and e.time_s > apex_time), None)  # type: ignore[operator]
+    if plant.halted is not None:
+        message = plant.halted
+    else:
+        jumped = (f"jumped: hop height {hop * 1e3:.2f} mm" if hop is not None
+                  else "the robot never left the ground" if liftoff is None
+                  else "the foot left the ground but the robot did not jump")
+        if rest_time is not None:
+            message = f"{jumped}; at rest from {rest_time * 1e3:.0f} ms"
+        else:
+            message = (f"{jumped}; not at rest {max_rest_wait_s:g} s after the command's "
+                       f"end")
+    return SimulationResult(
+        time_s=time_arr,
+        states=states,
+        phase=phases,
+        z_d=z_d,
+        zdot_d=zdot_d,
+        motor_force_n=forces[0],
+        spring_force_n=forces[1],
+        ground_force_n=forces[2],
+        events=plant.events,
+        left_ground=left_ground,
+        liftoff_time_s=liftoff if left_ground else None,
+        apex_time_s=apex_time,
+        hop_height_m=hop,
+        rod_peak_height_m=rod_peak,
+        rest_state=[float(v) for v in rest],
+        message=message,
+        extra={"com_rest_m": plant.com_rest_m, "rest_depth_m": -float(rest[4])},
+        until="rest",
+        landing_time_s=landing,
+        rest_time_s=rest_time,
     )
