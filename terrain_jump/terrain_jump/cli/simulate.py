@@ -1,7 +1,12 @@
 """``terrain-jump simulate``: execute a plan (or a test command) open loop in the model.
 
-    terrain-jump simulate PLAN.json [--terrain NAME] [--json] [--plot FILE.png]
+    terrain-jump simulate PLAN.json [--terrain NAME] [--until rest|apex] [--json]
+                          [--plot FILE.png]
     terrain-jump simulate --command sine:amplitude=20mm,frequency=10,cycles=1 --terrain rigid
+
+By default the run goes on through the landing until the robot is at rest and
+reports the landing's peak forces and the settled state; ``--until apex`` stops
+at the jump's apex (plus the rod's own peak), as the planner's hop check does.
 
 A plan's z_d / zdot_d samples are executed as the drive would (cubic Hermite
 between samples); ``--terrain`` may differ from the plan's own terrain (a
@@ -65,6 +70,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--params-dir", metavar="DIR", help="parameter directory "
                         "(default: $TERRAIN_JUMP_PARAMS or the repository's params/)")
     parser.add_argument("--rtol", type=float, default=1e-8, help="integrator relative tolerance")
+    parser.add_argument("--until", choices=("rest", "apex"), default="rest",
+                        help="run through the landing to rest (default), or stop at the "
+                        "jump's apex")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object instead of the text report")
     parser.add_argument("--plot", metavar="FILE.png",
@@ -205,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = simulate(params, command, rtol=args.rtol,
-                          saturate_current=not args.no_current_limit)
+                          saturate_current=not args.no_current_limit, until=args.until)
     except TerrainJumpError as exc:
         return report_error(PROG, str(exc))
 
@@ -264,4 +272,23 @@ def format_report(
         f"max stroke:         {_mm(summary['max_actuator_stroke_m'])}",
         f"min rod-foot dist.: {_mm(summary['min_rod_foot_distance_m'])}",
     ]
+    if summary.get("until") == "rest":
+        settled = summary.get("settled")
+        lines += [
+            f"landing time:       {_ms(summary['landing_time_s'])}",
+            f"landing peak F_m:   {_n(summary['landing_peak_motor_force_n'])}",
+            f"landing peak F_g:   {_n(summary['landing_peak_ground_force_n'])}  (ground "
+            "force after the impact)",
+            f"at rest from:       {_ms(summary['rest_time_s'])}",
+        ]
+        if settled is not None:
+            lines += [
+                f"settled stroke:     {_mm(settled['stroke_m'])}",
+                f"settled rod height: {_mm(settled['rod_height_m'])}  (above its start)",
+                f"settled foot:       {_mm(settled['foot_height_m'])}",
+            ]
     return "\n".join(lines)
+
+
+def _n(value: object) -> str:
+    return "-" if value is None else f"{float(value):.2f} N"  # type: ignore[arg-type]

@@ -21,13 +21,17 @@ zdot_d(a)) / h on each interval); the task limits of footnote 3 at every node an
 through the cubic Hermite interpolation of state and command, at every
 interval's midpoint (limits must hold between nodes too); the
 contact conditions of each phase (below); CoM apex at the end of flight
-(m_m zdot_m + m_r zdot_r + m_f zdot_f = 0) and the hop-height condition
-z_r(apex) - z_r(0) = target. Objective (eq 14): the trapezoidal integral of the
-squared actuator velocity (zdot_m - zdot_r)^2, plus a tiny penalty on the
-integral of the command's squared second derivative, which fixes the mode of
+(m_m zdot_m + m_r zdot_r + m_f zdot_f = 0), an actuator at the apex that can be
+braked to a stop inside the stroke (the jump goes on to a landing), and the
+hop-height condition z_r(apex) - z_r(0) = target. Objective (eq 14): the
+trapezoidal integral of the squared actuator velocity (zdot_m - zdot_r)^2, plus a
+tiny penalty on the integral of the command's squared second derivative, which fixes the mode of
 zdot_d that the trapezoidal rule otherwise leaves free to alternate.
 
-Contact conditions per phase (the ``load`` is F_s + m_f g):
+Contact conditions per phase (the ``load`` is F_s + m_f g), at the nodes and, like
+the limits, at every interval's midpoint (interior margins there too, but only the
+sign next to a node pinned to the boundary), so that the executed trajectory makes
+no contact change between nodes; a correcting re-solve may widen a phase's margins:
 
 * ``stance`` (rigid): load >= margin at every node but the last; load = 0
   at the last (takeoff, paper section II-A).
@@ -74,6 +78,12 @@ YIELD_MARGIN_AFTER_THRUST_N = 0.05
 # stops is in the following hold, not in a penetration at rest.
 PENETRATION_MIN_SPEED_M_PER_S = 0.01
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
+# [m/s^2] how hard the command brakes the actuator's motion after the apex (the landing
+# command's first piece, planning.planner): in flight that takes |F_m| = a / (1/m_m +
+# 1/(m_r + m_f)), about 10 N here, far inside the force limit. The NLP's stopping
+# distance assumes half of it: the drive follows the braking command with a lag.
+APEX_BRAKE_ACCEL_M_PER_S2 = 60.0
+APEX_STOP_ACCEL_M_PER_S2 = 0.5 * APEX_BRAKE_ACCEL_M_PER_S2
 # [s^4] weight of the integral of zddot_d^2: fixes the trapezoid's free mode of zdot_d,
 # small enough not to change which optimum a cold start finds.
 COMMAND_ACCEL_WEIGHT = 3e-8
@@ -206,6 +216,7 @@ class JumpNLP:
         contact_rows: list[int] = []
         contact_lo_margin: list[float] = []
         contact_hi_margin: list[float] = []
+        contact_phase: list[int] = []  # the phase of each contact row
 
         def add(expr: Any, lo: float, hi: float, scale: float = 1.0) -> None:
             g.append(expr / scale)
@@ -244,9 +255,11 @@ class JumpNLP:
 
         takeoff_node = self.phase_start[-1]
 
-        def margin_row(expr: Any, lo: float, hi: float, lo_margin: float = 0.0,
+        def margin_row(i: int, expr: Any, lo: float, hi: float, lo_margin: float = 0.0,
                        hi_margin: float = 0.0, scale: float = 1.0) -> None:
-            """A contact row whose margins (inside [lo, hi]) the planner may widen."""
+            """A contact row of phase i whose margins (inside [lo, hi]) the planner may
+            widen."""
+            contact_phase.append(i)
             contact_lo_margin.append(lo_margin / scale)
             contact_hi_margin.append(hi_margin / scale)
             contact_rows.append(len(g))
@@ -264,7 +277,7 @@ class JumpNLP:
             load = model.ground_load(p, x_mid)
             if phase == "stance":
                 margin = LOAD_MARGIN_N if b != j1 else 0.0
-                margin_row(load, 0.0, math.inf, margin)
+                margin_row(i, load, 0.0, math.inf, margin)
             elif phase == "hold":
                 assert am is not None
                 after_thrust = "penetration" in self.phases[:i]
@@ -277,14 +290,14 @@ class JumpNLP:
                 )
                 # The foot is still, so the depth is the node's.
                 static = model.granular_static_force(robot, am, -xs[a][4])
-                margin_row(load, 0.0, math.inf, low)
-                margin_row(static - load, 0.0, math.inf, yield_margin)
+                margin_row(i, load, 0.0, math.inf, low)
+                margin_row(i, static - load, 0.0, math.inf, yield_margin)
             elif phase == "penetration":
                 interior = a != j0 and b != j1
                 speed = PENETRATION_MIN_SPEED_M_PER_S if interior else 0.0
-                margin_row(x_mid[5], -math.inf, 0.0, 0.0, speed, _STATE_SCALE[5])
+                margin_row(i, x_mid[5], -math.inf, 0.0, 0.0, speed, _STATE_SCALE[5])
             elif phase == "flight":
-                margin_row(x_mid[4] - xs[takeoff_node][4], 0.0, math.inf, 0.0, 0.0, 0.01)
+                margin_row(i, x_mid[4] - xs[takeoff_node][4], 0.0, math.inf, 0.0, 0.0, 0.01)
 
         for i, phase in enumerate(self.phases):
             j0 = self.phase_start[i]
@@ -350,7 +363,7 @@ class JumpNLP:
                     if last:
                         add(load, 0.0, 0.0, 1.0)
                     elif not first or i > 0:
-                        margin_row(load, 0.0, math.inf, LOAD_MARGIN_N)
+                        margin_row(i, load, 0.0, math.inf, LOAD_MARGIN_N)
                 elif phase == "hold":
                     assert am is not None
                     static = model.granular_static_force(robot, am, -x[4])
@@ -362,14 +375,20 @@ class JumpNLP:
                         0.0 if not interior
                         else YIELD_MARGIN_AFTER_THRUST_N if after_thrust else YIELD_MARGIN_N
                     )
+                    # Where a thrust stopped, the grains hold the foot with a margin too:
+                    # a load left on the yield force there yields again at once.
+                    stop_margin = (YIELD_MARGIN_AFTER_THRUST_N
+                                   if first and i > 0 and self.phases[i - 1] == "penetration"
+                                   else 0.0)
                     if last and before_flight:
                         add(load, 0.0, 0.0, 1.0)
                     elif foot_at_rest:  # the static force is a number: one two-sided row
                         static_n = float(model.granular_static_force(robot, am, -self.rest[4]))
-                        margin_row(load, 0.0, static_n, low, yield_margin)
+                        margin_row(i, load, 0.0, static_n, low, yield_margin)
                     else:
-                        margin_row(load, 0.0, math.inf, low)
-                        margin_row(static - load, 0.0, math.inf, yield_margin)
+                        margin_row(i, load, 0.0, math.inf, low)
+                        margin_row(i, static - load, 0.0, math.inf,
+                                   max(yield_margin, stop_margin))
                 elif phase == "penetration":
                     assert am is not None
                     if not first and not last:  # ddot >= min speed, as a bound on zdot_f
@@ -386,6 +405,13 @@ class JumpNLP:
                         math.inf, 0.1)
         apex = xs[-1]
         add(model.com_velocity(robot, apex), 0.0, 0.0, 0.1)
+        # The jump goes on after the apex: the actuator must be able to stop inside the
+        # stroke, braked by the landing command: extension plus the signed stopping
+        # distance r |r| / (2 a), a = APEX_STOP_ACCEL_M_PER_S2, within the stroke limit.
+        rate = apex[1] - apex[3]
+        stroke_rows.append(len(g))
+        add(apex[0] - apex[2] + rate * ca.fabs(rate) / (2.0 * APEX_STOP_ACCEL_M_PER_S2),
+            -stroke_limit, stroke_limit, 0.01)
         hop = apex[2] - xs[0][2]
         add(hop - target, 0.0, 0.0, 0.01)
         del g_acc
@@ -400,6 +426,7 @@ class JumpNLP:
         self.contact_rows = np.array(contact_rows, dtype=int)
         self.contact_lo_margin = np.array(contact_lo_margin)
         self.contact_hi_margin = np.array(contact_hi_margin)
+        self.contact_phase = np.array(contact_phase, dtype=int)
         nlp = {"x": w, "p": target, "f": objective, "g": ca.vertcat(*g)}
         self._nlp = nlp
         # Unscaled outputs at every node, for the plan.
@@ -498,17 +525,20 @@ class JumpNLP:
         return self._solvers[key]
 
     def _scaled_bounds(self, bounds: FloatArray, limit_scale: tuple[float, float],
-                       contact_scale: float = 1.0, *, upper: bool) -> FloatArray:
+                       contact_scale: tuple[float, ...] = (), *, upper: bool) -> FloatArray:
         force_scale, stroke_scale = limit_scale
-        if force_scale == 1.0 and stroke_scale == 1.0 and contact_scale == 1.0:
+        widen = any(f != 1.0 for f in contact_scale)
+        if force_scale == 1.0 and stroke_scale == 1.0 and not widen:
             return bounds
         out = bounds.copy()
         out[self.force_rows] *= force_scale
         out[self.stroke_rows] *= stroke_scale
-        if contact_scale != 1.0:  # widen each contact margin by the factor
+        if widen:  # widen each contact margin by its phase's factor
+            factors = np.ones(self.n_phases)
+            factors[: len(contact_scale)] = contact_scale[: self.n_phases]
             margin = self.contact_hi_margin if upper else self.contact_lo_margin
             sign = -1.0 if upper else 1.0
-            out[self.contact_rows] += sign * (contact_scale - 1.0) * margin
+            out[self.contact_rows] += sign * (factors[self.contact_phase] - 1.0) * margin
         return out
 
     def zero_guess(self) -> FloatArray:
@@ -529,15 +559,16 @@ class JumpNLP:
         max_iter: int = 1000,
         time_limit_s: float = 5.0,
         limit_scale: tuple[float, float] = (1.0, 1.0),
-        contact_scale: float = 1.0,
+        contact_scale: tuple[float, ...] = (),
     ) -> NLPSolution:
         """Solve for one hop height; ``guess`` = (primal, lam_x, lam_g) warm-starts IPOPT.
 
         ``limit_scale`` = (force, stroke) factors (<= 1) tightening the force and
         stroke limits of this solve (the planner's correction when the executed
-        trajectory overshoots a limit between nodes). ``contact_scale`` (>= 1) widens
-        the margins of the contact conditions (the correction when the executed
-        trajectory makes a contact change the schedule does not have).
+        trajectory overshoots a limit between nodes). ``contact_scale`` = one factor
+        (>= 1) per phase (missing ones: 1) widening the margins of that phase's contact
+        conditions (the correction when the executed trajectory makes a contact change
+        in it that the schedule does not have).
         """
         if guess is not None and not self.accepts(guess):
             guess = None  # a solution of another formulation: start cold instead

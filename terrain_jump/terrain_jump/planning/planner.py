@@ -79,7 +79,7 @@ __all__ = [
 ]
 
 VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcting re-solve
-MAX_CORRECTIONS = 3
+MAX_CORRECTIONS = 5
 # The check is 0.2 % of the hop (120 um at 60 mm); at 1e-6 the simulated hop is
 # within 1e-7 m of an rtol 1e-10 run and the simulation 30-40 % faster than at 1e-8.
 VERIFY_RTOL = 1e-6
@@ -87,7 +87,7 @@ VERIFY_ATOL = 1e-10
 LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
 # Factor widening the contact margins of the next solve when the executed trajectory
 # makes a contact change that is not in the phase schedule (a lift-off between nodes).
-CONTACT_WIDENING = 3.0
+CONTACT_WIDENING = 2.0
 
 # The event each phase change of a schedule must simulate as (the simulator's names).
 _PHASE_CHANGE_EVENTS = {
@@ -179,7 +179,7 @@ class Aim:
 
     nlp_target_m: float
     limit_scale: tuple[float, float] = (1.0, 1.0)
-    contact_scale: float = 1.0  # >= 1: widens the NLP's contact margins
+    contact_scale: tuple[float, ...] = ()  # per phase, >= 1: widens its contact margins
 
 
 @dataclass(frozen=True)
@@ -265,6 +265,18 @@ class Verification:
         return self.events == self.expected_events
 
     @property
+    def unplanned_phase(self) -> int | None:
+        """Index of the scheduled phase in which the executed events first differ from
+        the schedule's (None when they match): the number of events matched before."""
+        if self.events_match:
+            return None
+        k = 0
+        while (k < len(self.events) and k < len(self.expected_events)
+               and self.events[k] == self.expected_events[k]):
+            k += 1
+        return min(k, len(self.expected_events) - 2)  # the apex belongs to the flight
+
+    @property
     def miss_m(self) -> float:
         """Simulated hop minus target [m] (a hop that never left the ground counts 0)."""
         return (self.hop_height_m or 0.0) - self.target_apex_height_m
@@ -337,15 +349,18 @@ def verify_solution(step: VerifyInput) -> Verification:
 # falling while the spring stops the rod and the drive brakes it over the stroke instead
 # of through the spring (which bounces the robot off the ground), then holds and
 # returns slowly to 0. Candidates (pre [m], post [m], retract [s], start of the retraction
-# relative to touchdown [s]), tried in order; a few give a landing without a bounce on
-# rigid ground (measured on 30-100 mm plans).
+# relative to touchdown [s]), tried in order: each of them landed without a bounce
+# within the limits in a search over 216 such candidates for one of the rigid 60 and
+# 100 mm and poppy-seed 120 mm plans (none does for every plan: the landing is open loop).
 LANDING_CANDIDATES: tuple[tuple[float, float, float, float], ...] = (
+    (0.020, 0.020, 0.08, -0.01),
+    (0.020, 0.020, 0.10, -0.01),
     (0.015, 0.010, 0.05, 0.0),
     (0.020, 0.000, 0.05, 0.0),
     (0.015, 0.020, 0.08, -0.01),
+    (0.020, 0.010, 0.10, -0.01),
+    (0.010, 0.020, 0.10, -0.01),
     (0.020, 0.010, 0.05, 0.0),
-    (0.020, 0.000, 0.05, -0.01),
-    (0.015, 0.010, 0.08, -0.01),
 )
 # The extension is reached at this fraction of the foot's fall from the apex (before
 # touchdown, so the drive has settled on it when the foot hits).
@@ -410,18 +425,33 @@ def _pre_landing_time(params: ModelParams, solution: nlp.NLPSolution) -> float:
 
 
 def _landing_samples(
-    t_pre: float, touchdown_s: float | None, candidate: tuple[float, float, float, float]
+    t_pre: float, touchdown_s: float | None, candidate: tuple[float, float, float, float],
+    brake: tuple[FloatList, FloatList, FloatList] = ([], [], []),
 ) -> tuple[FloatList, FloatList, FloatList]:
-    """The samples after the apex; without a touchdown only the extension, held."""
+    """The samples after the apex (after ``brake``, see :func:`_brake`); without a
+    touchdown only the extension, held."""
     pre, post, retract, start = candidate
     if touchdown_s is None:
-        return [t_pre], [pre], [0.0]
+        return [*brake[0], t_pre], [*brake[1], pre], [*brake[2], 0.0]
     t_retract = max(touchdown_s + start, t_pre + 1e-3)
     t_down = t_retract + retract
     t_hold = t_down + LANDING_HOLD_S
     t_back = t_hold + LANDING_RETURN_S
-    return ([t_pre, t_retract, t_down, t_hold, t_back], [pre, pre, -post, -post, 0.0],
-            [0.0] * 5)
+    return ([*brake[0], t_pre, t_retract, t_down, t_hold, t_back],
+            [*brake[1], pre, pre, -post, -post, 0.0], [*brake[2], *[0.0] * 5])
+
+
+def _brake(solution: nlp.NLPSolution) -> tuple[FloatList, FloatList, FloatList]:
+    """The command's first piece after the apex: from its apex velocity to a stop at
+    constant deceleration nlp.APEX_BRAKE_ACCEL_M_PER_S2 (the cubic Hermite piece to
+    z_a + v_a t / 2 with end velocity 0 is exactly that parabola); the NLP keeps the
+    stopping distance inside the stroke."""
+    apex = float(solution.time_s[-1])
+    z_a, v_a = float(solution.command[0, -1]), float(solution.command[1, -1])
+    t_b = abs(v_a) / nlp.APEX_BRAKE_ACCEL_M_PER_S2
+    if t_b < 1e-3:
+        return [], [], []
+    return [apex + t_b], [z_a + 0.5 * v_a * t_b], [0.0]
 
 
 def _whole_command(solution: nlp.NLPSolution,
@@ -456,18 +486,19 @@ def plan_landing(step: LandingInput) -> Landing:
     t0 = time.perf_counter()
     apex = float(solution.time_s[-1])
     speed_limit = LANDING_MAX_SPEED_M_PER_S
-    t_pre = _pre_landing_time(params, solution)
+    brake = _brake(solution)
+    t_pre = max(_pre_landing_time(params, solution), (brake[0] or [apex])[0] + 1e-3)
     touchdowns: dict[float, float | None] = {}
     best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList]] | None = None
     for index, candidate in enumerate(LANDING_CANDIDATES):
         pre = candidate[0]
         if pre not in touchdowns:  # touchdown with this extension held
-            probe = _landing_samples(t_pre, None, candidate)
+            probe = _landing_samples(t_pre, None, candidate, brake)
             run = simulate(params, _whole_command(solution, probe), rtol=VERIFY_RTOL,
                            atol=VERIFY_ATOL, saturate_current=False, post_apex_s=1.0)
             touchdowns[pre] = next((e.time_s for e in run.events
                                     if e.name == "landing" and e.time_s > apex), None)
-        samples = _landing_samples(t_pre, touchdowns[pre], candidate)
+        samples = _landing_samples(t_pre, touchdowns[pre], candidate, brake)
         command = _whole_command(solution, samples)
         t_fine = np.linspace(apex, samples[0][-1], 400)
         if float(np.max(np.abs(command.evaluate(t_fine)[1]))) > speed_limit:
@@ -508,8 +539,9 @@ class CorrectionInput:
 def correct_aim(step: CorrectionInput) -> Aim:
     """The next solve's aim: the NLP's target shifted by the simulated miss, and each
     limit that was overshot between nodes tightened by the overshoot (and a little
-    more, LIMIT_BACKOFF), and the contact margins widened by CONTACT_WIDENING when the
-    executed events differ from the phase schedule's."""
+    more, LIMIT_BACKOFF), and when the executed events differ from the phase
+    schedule's, the contact margins of the phase where they first differ widened by
+    CONTACT_WIDENING."""
     v = step.verification
     force_scale, stroke_scale = step.aim.limit_scale
     if v.force_excess > 1.0:
@@ -517,8 +549,11 @@ def correct_aim(step: CorrectionInput) -> Aim:
     if v.stroke_excess > 1.0:
         stroke_scale = stroke_scale / v.stroke_excess * LIMIT_BACKOFF
     contact_scale = step.aim.contact_scale
-    if not v.events_match:
-        contact_scale *= CONTACT_WIDENING
+    phase = v.unplanned_phase
+    if phase is not None:
+        factors = list(contact_scale) + [1.0] * (phase + 1 - len(contact_scale))
+        factors[phase] *= CONTACT_WIDENING
+        contact_scale = tuple(factors)
     return Aim(step.aim.nlp_target_m - v.miss_m, (force_scale, stroke_scale), contact_scale)
 
 
@@ -627,6 +662,7 @@ class _Tally:
     solve_time_s: float = 0.0
     iterations: int = 0
     corrections: int = 0
+    corrections_from_zeros: int = 0  # correcting re-solves retried from zeros
     timings: dict[str, float] = field(default_factory=dict)
 
     def add(self, solved: Solved) -> None:
@@ -692,6 +728,13 @@ def plan_jump(
     while True:
         solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s))
         tally.add(solved)
+        if (solved.failure is PlanStatus.SOLVER_FAILED and tally.corrections > 0
+                and tally.solve_time_s < time_limit_s):
+            # A correcting re-solve (tighter limits, wider contact margins) that fails warm
+            # from the last solution is tried once more from zeros.
+            tally.corrections_from_zeros += 1
+            solved = solve_nlp(SolveInput(problem, aim, None, max_iter, time_limit_s))
+            tally.add(solved)
         if solved.failure is not None:
             return tally.outcome(solved.failure, f"no plan for {what}: {solved.reason}",
                                  solved, verification)

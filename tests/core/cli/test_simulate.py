@@ -61,7 +61,9 @@ def write_plan(path: Path, command: HermiteCommand, terrain: str = "rigid") -> P
 
 
 def test_json_output_matches_direct_simulation(capsys, direct_rigid) -> None:
-    code, out, err = run_cli(capsys, "--command", SINE, "--terrain", "rigid", "--json")
+    # --until apex: the run the direct simulation (simulate()'s default) makes.
+    code, out, err = run_cli(capsys, "--command", SINE, "--terrain", "rigid", "--json",
+                             "--until", "apex")
     assert code == 0, err
     data = json.loads(out)  # exactly one JSON object on stdout
     for key in ("left_ground", "hop_height_m", "rod_peak_height_m", "liftoff_time_s",
@@ -77,12 +79,35 @@ def test_json_output_matches_direct_simulation(capsys, direct_rigid) -> None:
 
 
 def test_text_report_in_human_units(capsys, direct_rigid) -> None:
-    code, out, _ = run_cli(capsys, "--command", SINE, "--terrain", "rigid")
+    code, out, _ = run_cli(capsys, "--command", SINE, "--terrain", "rigid", "--until", "apex")
     assert code == 0
     assert f"hop height:         {direct_rigid.hop_height_m * 1e3:.2f} mm" in out
     assert f"liftoff time:       {direct_rigid.liftoff_time_s * 1e3:.2f} ms" in out
     assert f"peak motor force:   {direct_rigid.peak_motor_force_n:.2f} N" in out
     assert "left ground:        yes" in out
+
+
+def test_by_default_the_run_goes_on_to_rest_and_reports_landing_and_settled_state(
+    capsys,
+) -> None:
+    code, out, err = run_cli(capsys, "--command", SINE, "--terrain", "rigid", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    direct = simulate(load_model_params("rigid"), sine_command(), until="rest")
+    assert data["until"] == "rest" and direct.settled
+    assert data["rest_time_s"] == pytest.approx(direct.rest_time_s, rel=1e-12)
+    assert data["landing_time_s"] == pytest.approx(direct.landing_time_s, rel=1e-12)
+    motor, ground = direct.landing_peaks()
+    assert data["landing_peak_motor_force_n"] == pytest.approx(motor, rel=1e-12)
+    assert data["landing_peak_ground_force_n"] == pytest.approx(ground, rel=1e-12)
+    # At rest on rigid ground the spring carries motor and rod: k_s (l0 - L) = (m_m + m_r) g.
+    r = load_model_params("rigid").robot
+    weight = (r.motor_mass_kg + r.rod_mass_kg) * r.gravity_m_per_s2
+    assert data["settled"]["spring_force_n"] == pytest.approx(weight, abs=0.05)
+    assert any(e["name"] == "landing" for e in data["events"])
+    code, text, _ = run_cli(capsys, "--command", SINE, "--terrain", "rigid")
+    assert f"at rest from:       {direct.rest_time_s * 1e3:.2f} ms" in text
+    assert f"landing peak F_m:   {motor:.2f} N" in text
 
 
 def test_never_leaving_the_ground_is_reported(capsys) -> None:

@@ -411,3 +411,74 @@ def test_ground_never_pulls_the_foot(terrain: str, amplitude: float, frequency: 
     assert np.min(load[fixed]) >= -1e-4, (
         f"foot held down with load {np.min(load[fixed]):.3f} N at "
         f"t = {result.time_s[fixed][np.argmin(load[fixed])]:.4f} s")
+
+
+# --- a run to rest (until="rest") ----------------------------------------------------
+
+K_M, V_I = 3.81, 1500.0  # drive: force constant [N/A], velocity-loop integral gain [A/m]
+L0 = 0.060  # spring rest length [m]
+
+
+@pytest.fixture(scope="module")
+def rested() -> dict[str, SimulationResult]:
+    return {name: simulate(params_for(name), jump_command(), until="rest") for name in TERRAINS}
+
+
+def test_a_run_to_rest_lands_and_settles(rested: dict[str, SimulationResult]) -> None:
+    for name, result in rested.items():
+        assert result.until == "rest" and result.settled, (name, result.message)
+        assert result.landing_time_s is not None
+        assert result.apex_time_s < result.landing_time_s < result.rest_time_s
+        names = [e.name for e in result.events]
+        assert names.index("apex") < names.index("landing")
+        # At rest: every body still (the bound of the run), the foot on the ground.
+        assert np.max(np.abs(result.states[[1, 3, 5], -1])) < 1e-3
+        assert result.phase[-1] in ("stance", "hold")
+        # The apex-mode figures are those of the same run stopped at the apex.
+        apex_only = simulate(params_for(name), jump_command())
+        assert result.hop_height_m == pytest.approx(apex_only.hop_height_m, abs=1e-9)
+
+
+def test_settled_state_on_rigid_ground_is_the_static_balance(
+    rested: dict[str, SimulationResult],
+) -> None:
+    """Derived by hand: at rest the spring carries motor and rod, k_s (l0 - (z_r - z_f))
+    = (m_m + m_r) g; the drive's integrator carries the motor's weight, K_m V_I e_int =
+    m_m g, with no velocity error, so the extension equals the held command (the sine
+    ends at z_d = 0)."""
+    result = rested["rigid"]
+    z_m, _, z_r, _, z_f, _, e_int = result.states[:, -1]
+    spring = K_S * (L0 - (z_r - z_f))
+    # "At rest" allows speeds below 1 mm/s: a residual ringing of the body on the spring
+    # (omega = sqrt(k_s / (m_m + m_r))) of amplitude v / omega moves the spring force by
+    # k_s v / omega and the motor's force by m_m v omega.
+    omega = math.sqrt(K_S / (M_M + M_R))
+    assert spring == pytest.approx((M_M + M_R) * G, abs=K_S * 1e-3 / omega)
+    assert K_M * V_I * e_int == pytest.approx(M_M * G, abs=M_M * 1e-3 * omega + 1e-3)
+    assert z_m - z_r == pytest.approx(0.0, abs=5e-5)
+    # the foot stands on the board (its landing is located to 1e-10 s at about 1 m/s)
+    assert z_f == pytest.approx(0.0, abs=1e-8)
+    settled = result.settled_state()
+    assert settled is not None and settled["stroke_m"] == pytest.approx(z_m - z_r, abs=1e-15)
+
+
+def test_settled_on_grains_the_foot_is_deeper_and_held(
+    rested: dict[str, SimulationResult],
+) -> None:
+    """One-way terrain: the landing ploughs the foot deeper than its rest depth, and at
+    rest the grains carry the whole weight at that depth (F_static(d) >= M g)."""
+    from terrain_jump import model
+
+    params = params_for("poppy_seeds")
+    result = rested["poppy_seeds"]
+    z_r, z_f = result.states[2, -1], result.states[4, -1]
+    assert z_f < result.rest_state[4] - 1e-4
+    omega = math.sqrt(K_S / (M_M + M_R))  # the residual ringing allowed at rest, as above
+    assert K_S * (L0 - (z_r - z_f)) == pytest.approx((M_M + M_R) * G, abs=K_S * 1e-3 / omega)
+    am = params.terrain.added_mass
+    assert float(model.granular_static_force(params.robot, am, -z_f)) >= M * G
+
+
+def test_until_must_be_known() -> None:
+    with pytest.raises(CommandError, match="until must be one of apex, rest"):
+        simulate(params_for("rigid"), jump_command(), until="landing")
