@@ -78,12 +78,10 @@ YIELD_MARGIN_AFTER_THRUST_N = 0.05
 # stops is in the following hold, not in a penetration at rest.
 PENETRATION_MIN_SPEED_M_PER_S = 0.01
 LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
-# [m/s^2] how hard the command brakes the actuator's motion after the apex (the landing
-# command's first piece, planning.planner): in flight that takes |F_m| = a / (1/m_m +
-# 1/(m_r + m_f)), about 10 N here, far inside the force limit. The NLP's stopping
-# distance assumes half of it: the drive follows the braking command with a lag.
-APEX_BRAKE_ACCEL_M_PER_S2 = 60.0
-APEX_STOP_ACCEL_M_PER_S2 = 0.5 * APEX_BRAKE_ACCEL_M_PER_S2
+# [m/s^2] the deceleration the NLP assumes for stopping the actuator after the apex:
+# half of what the landing command's first piece brakes at (planning.planner), as the
+# drive follows the braking command with a lag.
+APEX_STOP_ACCEL_M_PER_S2 = 30.0
 # [s^4] weight of the integral of zddot_d^2: fixes the trapezoid's free mode of zdot_d,
 # small enough not to change which optimum a cold start finds.
 COMMAND_ACCEL_WEIGHT = 3e-8

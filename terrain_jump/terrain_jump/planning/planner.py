@@ -373,6 +373,11 @@ LANDING_SCREEN_S = 0.4
 # The landing command's speed bound [m/s]: below what the planner's own plans command
 # before the apex (0.3-1.3 m/s over the paper's ranges), so the drive follows it.
 LANDING_MAX_SPEED_M_PER_S = 1.0
+# [m/s^2] the command's first piece after the apex brakes the actuator's motion to a stop
+# at this deceleration: in flight that takes |F_m| = a / (1/m_m + 1/(m_r + m_f)), about
+# 10 N here, far inside the force limit; the NLP keeps the stopping distance at half of
+# it inside the stroke (nlp.APEX_STOP_ACCEL_M_PER_S2).
+APEX_BRAKE_ACCEL_M_PER_S2 = 2.0 * nlp.APEX_STOP_ACCEL_M_PER_S2
 
 
 @dataclass(frozen=True)
@@ -443,12 +448,13 @@ def _landing_samples(
 
 def _brake(solution: nlp.NLPSolution) -> tuple[FloatList, FloatList, FloatList]:
     """The command's first piece after the apex: from its apex velocity to a stop at
-    constant deceleration nlp.APEX_BRAKE_ACCEL_M_PER_S2 (the cubic Hermite piece to
-    z_a + v_a t / 2 with end velocity 0 is exactly that parabola); the NLP keeps the
-    stopping distance inside the stroke."""
+    constant deceleration APEX_BRAKE_ACCEL_M_PER_S2 (the cubic Hermite piece to
+    z_a + v_a t / 2 with end velocity 0 is exactly that parabola). The NLP keeps the
+    stopping distance inside the stroke; a stroke still overshot after the apex is
+    corrected as one before it: the NLP's stroke limit tightened."""
     apex = float(solution.time_s[-1])
     z_a, v_a = float(solution.command[0, -1]), float(solution.command[1, -1])
-    t_b = abs(v_a) / nlp.APEX_BRAKE_ACCEL_M_PER_S2
+    t_b = abs(v_a) / APEX_BRAKE_ACCEL_M_PER_S2
     if t_b < 1e-3:
         return [], [], []
     return [apex + t_b], [z_a + 0.5 * v_a * t_b], [0.0]
@@ -748,13 +754,22 @@ def plan_jump(
             tally.timings[f"landing_{tally.corrections}"] = landing.time_taken_s
             if landing.passed:
                 break
-            return tally.outcome(PlanStatus.VERIFICATION_FAILED,
-                                 _no_landing(params, what, landing), solved, verification)
-        if tally.corrections >= MAX_CORRECTIONS or verification.hop_height_m is None:
-            return tally.outcome(PlanStatus.VERIFICATION_FAILED,
-                                 _missed(params, what, verification, tally.corrections),
-                                 solved, verification)
-        aim = correct_aim(CorrectionInput(aim, verification))
+            if not (landing.stroke_excess > 1.0 and landing.force_excess <= 1.0
+                    and landing.rod_foot_excess <= 1.0 and tally.corrections < MAX_CORRECTIONS):
+                return tally.outcome(PlanStatus.VERIFICATION_FAILED,
+                                     _no_landing(params, what, landing), solved, verification)
+            # The stroke overshot after the apex only: tighten the NLP's stroke limit by
+            # the overshoot, as for one before the apex, and re-solve.
+            force_scale, stroke_scale = aim.limit_scale
+            aim = Aim(aim.nlp_target_m,
+                      (force_scale, stroke_scale / landing.stroke_excess * LIMIT_BACKOFF),
+                      aim.contact_scale)
+        else:
+            if tally.corrections >= MAX_CORRECTIONS or verification.hop_height_m is None:
+                return tally.outcome(PlanStatus.VERIFICATION_FAILED,
+                                     _missed(params, what, verification, tally.corrections),
+                                     solved, verification)
+            aim = correct_aim(CorrectionInput(aim, verification))
         tally.corrections += 1
         s = solved.solution
         current = (s.primal, s.lam_x, s.lam_g)
