@@ -1,5 +1,6 @@
 """Figures of plans and sweeps: :func:`plot_plan` (a plan's command, heights and
-forces) and :func:`plot_sweep` (strategies by height, the paper's Fig. 6). The
+forces), :func:`plot_whole_jump` (a plan's whole jump through landing, simulated)
+and :func:`plot_sweep` (strategies by height, the paper's Fig. 6). The
 style (phase bands, figures, saving) is :mod:`terrain_jump.plots.style`.
 """
 
@@ -98,3 +99,83 @@ def plot_sweep(plans_by_terrain: dict[str, Sequence[Plan]], path: str | os.PathL
     axes[0][-1].legend(handles, labels, fontsize=7, loc="best", title="target")
     fig.suptitle("Planned strategies by target apex height", fontsize=11)
     return save_figure(fig, path)
+
+
+def plot_whole_jump(
+    plan: Plan, simulation: SimulationResult, path: str | os.PathLike[str], *,
+    after_touchdown_s: float = 0.6, force_limit_n: float | None = None,
+) -> Path:
+    """The whole jump of a plan: its command (nodes and the landing command after the
+    apex) with the simulated actuator extension, the heights of rod and foot, and the
+    motor and ground forces, from the start through the landing, phases shaded from the
+    simulation (``simulation`` is a run to rest, ``until="rest"``). The time axis ends
+    ``after_touchdown_s`` after the touchdown (the rest that follows is a slow ringing
+    of the body on its spring; the title says when it is at rest)."""
+    ts = simulation.time_s
+    end = (simulation.landing_time_s or float(ts[-1])) + after_touchdown_s
+    keep = ts <= end
+    t = ts[keep] * 1e3
+    fig = new_figure(8.0, 9.0)
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
+    for ax in (ax1, ax2, ax3):
+        shade_phases(ax, ts[keep], [p for p, k in zip(simulation.phase, keep) if k],
+                     scale=1e3)
+        for name, when in (("takeoff", simulation.liftoff_time_s),
+                           ("apex", simulation.apex_time_s),
+                           ("touchdown", simulation.landing_time_s)):
+            if when is not None:
+                ax.axvline(when * 1e3, color="k", lw=0.6, ls=":")
+                if ax is ax3:
+                    ax.text(when * 1e3, 0.02, f" {name}", transform=ax.get_xaxis_transform(),
+                            fontsize=7, va="bottom", rotation=90)
+    command = plan.command()
+    ax1.plot(t, command.evaluate(ts[keep])[0] * 1e3, "--", color="k", label="command $z_d$")
+    samples = np.asarray(plan.landing_time) <= end
+    ax1.plot(np.asarray(plan.landing_time)[samples] * 1e3,
+             np.asarray(plan.landing_z_d)[samples] * 1e3, "o", color="k", ms=3,
+             label="landing command samples")
+    ext = (simulation.state("z_m") - simulation.state("z_r"))[keep] * 1e3
+    ax1.plot(t, ext, color="C0", lw=1.2, label="simulated $z_m - z_r$")
+    params_limit = _stroke_limit_mm(plan)
+    if params_limit is not None:
+        for sign in (-1, 1):
+            ax1.axhline(sign * params_limit, color="C3", lw=0.8, ls="--")
+    ax1.set_ylabel("actuator [mm]")
+    ax1.legend(loc="lower right", fontsize=7)
+    rest = simulation.rest_state
+    ax2.plot(t, (simulation.state("z_r")[keep] - rest[2]) * 1e3, color="C1",
+             label="rod $z_r$ (from rest)")
+    ax2.plot(t, simulation.state("z_f")[keep] * 1e3, color="C2", label="foot $z_f$")
+    ax2.plot(np.asarray(plan.time) * 1e3, np.asarray(plan.z_r) * 1e3, ".", color="C1", ms=3,
+             label="rod, planned nodes")
+    ax2.axhline(plan.target_apex_height_m * 1e3, color="k", lw=0.8, ls=":",
+                label=f"target {plan.target_apex_height_m * 1e3:.1f} mm")
+    ax2.set_ylabel("height [mm]")
+    ax2.legend(loc="upper right", fontsize=7)
+    ax3.plot(t, simulation.motor_force_n[keep], color="C0", label="motor force $F_m$")
+    ax3.plot(t, simulation.ground_force_n[keep], color="C2", label="ground force")
+    if force_limit_n is not None:
+        for sign in (-1, 1):
+            ax3.axhline(sign * force_limit_n, color="C3", lw=0.8, ls="--")
+    ax3.set_ylabel("force [N]")
+    ax3.set_xlabel("time [ms]")
+    ax3.set_xlim(0.0, end * 1e3)
+    ax3.legend(loc="upper right", fontsize=7)
+    rest_note = ("" if simulation.rest_time_s is None
+                 else f", at rest from {simulation.rest_time_s:.2f} s")
+    fig.suptitle(
+        f"{plan.terrain}: whole jump of the {plan.target_apex_height_m * 1e3:.0f} mm plan "
+        f"(hop {(simulation.hop_height_m or 0.0) * 1e3:.2f} mm, landing peak "
+        f"$F_m$ {simulation.landing_peaks()[0]:.1f} N{rest_note})", fontsize=10)
+    return save_figure(fig, path)
+
+
+def _stroke_limit_mm(plan: Plan) -> float | None:
+    """The stroke limit of the plan's parameter set [mm], if it carries one."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(plan.parameters_yaml) or {}
+        return float(data["limits"]["max_actuator_stroke_m"]) * 1e3
+    except (KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None

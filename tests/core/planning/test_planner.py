@@ -138,7 +138,11 @@ def test_plan_carries_what_execution_and_analysis_need(params):
     assert plan.phase_start_index == [0, nlp.DEFAULT_NODES_PER_PHASE - 1]
     assert plan.time[0] == 0.0 and plan.z_d[0] == 0.0 and plan.zdot_d[0] == 0.0
     assert plan.liftoff_time_s == plan.time[plan.phase_start_index[1]]
+    # The nodes end at the apex; the command goes on after it to the landing and rest.
     assert plan.apex_time_s == plan.time[-1]
+    assert plan.landing_time and plan.landing_time[0] > plan.apex_time_s
+    assert plan.apex_time_s < plan.landing_touchdown_time_s < plan.rest_time_s
+    assert plan.landing_time[-1] == plan.rest_time_s and plan.landing_z_d[-1] == 0.0
     assert abs(plan.predicted_apex_height_m - 0.05) <= 0.002 * 0.05
     assert abs(plan.z_r[-1] - plan.z_r[0] - 0.05) < 0.002  # the NLP's own apex
     assert plan.solver_status == "Solve_Succeeded" and plan.iterations > 0
@@ -243,3 +247,123 @@ def test_bad_node_counts_are_refused(params, nodes):
 def test_bad_time_limits_are_refused(params, limit):
     with pytest.raises(PlanningError, match="time limit"):
         plan_jump(params["rigid"], 0.05, time_limit_s=limit)
+
+
+# --- plans safe for the whole jump ------------------------------------------------------
+
+# The events each schedule makes in the simulator, written out here from the schedules
+# (one per phase change, then the apex): rigid stance -> flight; poppy seeds hold ->
+# penetration (the grains yield) -> hold (the foot stops) -> flight.
+SCHEDULED_EVENTS = {
+    "rigid": ["liftoff", "apex"],
+    "poppy_seeds": ["yield", "foot_stopped", "liftoff", "apex"],
+}
+
+
+def events_to_apex(sim):
+    names = [e.name for e in sim.events]
+    return names[: names.index("apex") + 1] if "apex" in names else names
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", ["rigid", "poppy_seeds"])
+def test_simulated_events_equal_the_planned_phases(params, sweeps, terrain):
+    """No lift-off, landing or stop between nodes: the executed contact changes are
+    exactly the phase schedule's, for every plan of the sweep."""
+    wrong = []
+    for entry in sweeps[terrain]:
+        plan = entry.outcome.plan
+        assert plan.phase_names == list(params[terrain].terrain.phase_schedule)
+        sim = simulate(params[terrain], plan.command(), saturate_current=False)
+        if events_to_apex(sim) != SCHEDULED_EVENTS[terrain]:
+            wrong.append((entry.target_m, events_to_apex(sim)))
+    assert not wrong
+
+
+def test_the_90_mm_rigid_plan_from_zeros_lifts_off_once(params):
+    """The issue's case: from zeros this plan lifted off at 133 ms and landed at 140 ms,
+    before its planned takeoff."""
+    outcome = plan_jump(params["rigid"], 0.09, time_limit_s=WALL_GUARD_S)
+    assert outcome.success, outcome.message
+    plan = outcome.plan
+    sim = simulate(params["rigid"], plan.command(), saturate_current=False)
+    assert events_to_apex(sim) == ["liftoff", "apex"]
+    # the one lift-off is the planned takeoff (to the collocation error)
+    assert abs(sim.liftoff_time_s - plan.liftoff_time_s) < 0.01
+
+
+def test_verification_fails_an_event_sequence_that_differs_from_the_schedule(params):
+    from terrain_jump.planning import planner
+
+    outcome = plan_jump(params["rigid"], 0.06, time_limit_s=WALL_GUARD_S)
+    verification = planner.verify_solution(planner.VerifyInput(params["rigid"],
+                                                                outcome.solution, 0.06))
+    assert verification.events == ("liftoff", "apex") and verification.passed
+    bounced = dataclasses.replace(verification,
+                                  events=("liftoff", "landing", "liftoff", "apex"))
+    assert not bounced.passed and bounced.unplanned_phase == 0  # in the stance
+    aim = planner.correct_aim(planner.CorrectionInput(planner.Aim(0.06), bounced))
+    assert aim.contact_scale == (planner.CONTACT_WIDENING,)
+
+
+def _whole_jump_plans(params, sweeps):
+    """Plans of both terrains at several heights, 150 mm on poppy seeds if it plans
+    (continued from the sweep's top)."""
+    plans = []
+    for terrain, heights in (("rigid", (0.03, 0.06, 0.1)), ("poppy_seeds", (0.03, 0.06, 0.09))):
+        for entry in sweeps[terrain]:
+            if any(math.isclose(entry.target_m, h) for h in heights):
+                plans.append((terrain, entry.outcome.plan))
+    high = continuation.sweep(params["poppy_seeds"], [0.09, 0.11, 0.13, 0.15],
+                              time_limit_s=WALL_GUARD_S)
+    if high[-1].outcome.success:
+        plans.append(("poppy_seeds", high[-1].outcome.plan))
+    return plans
+
+
+@pytest.mark.slow
+def test_the_whole_jump_keeps_the_limits_through_landing_and_comes_to_rest(params, sweeps):
+    """The executed whole command (no current limit, so an excess would show) stays
+    within force, stroke and rod-foot limits through landing and settling, and ends at
+    rest; the plan's landing figures are that run's."""
+    for terrain, plan in _whole_jump_plans(params, sweeps):
+        p = params[terrain]
+        limits = p.limits
+        sim = simulate(p, plan.command(), saturate_current=False, until="rest")
+        what = (terrain, plan.target_apex_height_m)
+        assert sim.settled, (what, sim.message)
+        assert np.max(np.abs(sim.states[[1, 3, 5], -1])) < 1e-3, what  # at rest
+        after = sim.time_s >= plan.apex_time_s
+        assert sim.landing_time_s is not None and sim.landing_time_s > plan.apex_time_s
+        assert np.abs(sim.motor_force_n).max() <= limits.max_motor_force_n, what
+        stroke = np.abs(sim.state("z_m") - sim.state("z_r"))[after].max()
+        assert stroke <= limits.max_actuator_stroke_m, (what, stroke)
+        rod_foot = (sim.state("z_r") - sim.state("z_f")).min()
+        assert rod_foot >= limits.min_rod_foot_distance_m, (what, rod_foot)
+        motor, _ = sim.landing_peaks()
+        assert plan.landing_peak_motor_force_n == pytest.approx(motor, rel=1e-3), what
+        assert plan.rest_time_s == pytest.approx(sim.rest_time_s, abs=0.06), what
+
+
+def test_a_plan_lands_on_rigid_ground_into_the_static_balance(params):
+    """Derived by hand: at rest after landing on rigid ground the spring carries motor
+    and rod, k_s (l0 - (z_r - z_f)) = (m_m + m_r) g, which is the rest state the jump
+    started from (the drive's integrator carries the motor's weight, so the stroke is the
+    held landing posture z_d = 0): rod back at its rest height, stroke 0."""
+    p = params["rigid"]
+    outcome = plan_jump(p, 0.06, time_limit_s=WALL_GUARD_S)
+    assert outcome.success, outcome.message
+    plan = outcome.plan
+    r = p.robot
+    g, k = r.gravity_m_per_s2, r.spring_stiffness_n_per_m
+    # residual ringing allowed at rest (1 mm/s): amplitude 1e-3 / omega
+    omega = math.sqrt(k / (r.motor_mass_kg + r.rod_mass_kg))
+    ring = 1e-3 / omega
+    assert plan.landing_z_d[-1] == 0.0
+    assert abs(plan.settled_rod_height_m) <= ring
+    assert abs(plan.settled_stroke_m) <= ring
+    assert abs(plan.settled_foot_height_m) < 1e-8
+    sim = simulate(p, plan.command(), saturate_current=False, until="rest")
+    z_r, z_f = sim.states[2, -1], sim.states[4, -1]
+    spring = k * (r.spring_rest_length_m - (z_r - z_f))
+    assert spring == pytest.approx((r.motor_mass_kg + r.rod_mass_kg) * g, abs=k * ring)
