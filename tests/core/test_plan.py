@@ -136,3 +136,58 @@ def test_optional_arrays_may_be_empty() -> None:
     plan = make_plan(motor_force=[])
     plan.validate()
     assert set(NODE_ARRAYS) >= {"time", "z_d", "zdot_d"}
+
+
+# --- format 2: the command after the apex ---------------------------------------------
+
+
+def whole_jump_plan() -> Plan:
+    return make_plan(
+        landing_time=[0.12, 0.3, 1.5], landing_z_d=[0.015, -0.01, 0.0],
+        landing_zdot_d=[0.0, 0.0, 0.0], landing_touchdown_time_s=0.25, landing_touchdowns=1,
+        landing_peak_motor_force_n=31.0, landing_peak_ground_force_n=35.0, rest_time_s=1.5,
+        settled_stroke_m=1e-7, settled_rod_height_m=-2e-6, settled_foot_height_m=0.0,
+    )
+
+
+def test_whole_jump_fields_round_trip_and_extend_the_command(tmp_path: Path) -> None:
+    plan = whole_jump_plan()
+    loaded = load_plan(save_plan(plan, tmp_path / "whole.json"))
+    assert loaded == plan and loaded.whole_jump
+    command = loaded.command()
+    assert command.end_time_s == 1.5  # the command goes on past the last node
+    z, zdot, _ = command.evaluate(np.array([0.12, 0.3, 1.5]))
+    np.testing.assert_allclose(z, [0.015, -0.01, 0.0], atol=1e-15)
+    np.testing.assert_allclose(zdot, [0.0, 0.0, 0.0], atol=1e-15)
+
+
+def test_a_format_1_file_is_read_with_a_command_ending_at_the_apex(tmp_path: Path) -> None:
+    data = make_plan().to_dict()
+    for key in [k for k in data if k.startswith(("landing_", "settled_")) or k == "rest_time_s"]:
+        del data[key]
+    data["format"] = "terrain_jump.plan/1"
+    plan = load_plan(write_json(tmp_path / "old.json", data))
+    assert plan.landing_time == [] and plan.rest_time_s == 0.0 and not plan.whole_jump
+    assert plan.command().end_time_s == pytest.approx(0.1)
+    # a format-1 file cannot carry the fields format 2 added
+    data["rest_time_s"] = 1.0
+    with pytest.raises(PlanFileError, match=r"unknown keys \['rest_time_s'\]"):
+        load_plan(write_json(tmp_path / "mixed.json", data))
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (dict(landing_z_d=[0.0]), "'landing_z_d' has 1 samples, 'landing_time' has 3"),
+        (dict(landing_time=[0.05, 0.3, 1.5]), "landing times must be strictly increasing "
+         "and after the last node"),
+        (dict(landing_time=[0.12, 0.1, 1.5]), "landing times must be strictly increasing"),
+        (dict(landing_zdot_d=[0.0, float("nan"), 0.0]), "'landing_zdot_d' has a NaN"),
+    ],
+)
+def test_bad_landing_samples_are_refused(change: dict[str, Any], match: str) -> None:
+    plan = whole_jump_plan()
+    for key, value in change.items():
+        setattr(plan, key, value)
+    with pytest.raises(PlanFileError, match=match):
+        plan.validate()

@@ -53,6 +53,17 @@ def sample_plan(n: int = 7) -> Plan:
         warm_start_from="poppy_seeds-0.055-31-def456",
         stamp_unix_s=1_765_000_000.123456789,
         parameters_yaml="robot: {}\n",
+        landing_time=[0.08, 0.2, 1.1],
+        landing_z_d=[0.015, -0.01, 0.0],
+        landing_zdot_d=[0.0, 0.0, 0.0],
+        landing_touchdown_time_s=0.15,
+        landing_touchdowns=1,
+        landing_peak_motor_force_n=30.5,
+        landing_peak_ground_force_n=35.25,
+        rest_time_s=1.1,
+        settled_stroke_m=1e-7,
+        settled_rod_height_m=-2e-6,
+        settled_foot_height_m=-0.027,
     )
 
 

@@ -81,7 +81,7 @@ LIMIT_MARGIN = 0.01  # plan within 99 % of the force and stroke limits
 # [m/s^2] the deceleration the NLP assumes for stopping the actuator after the apex:
 # half of what the landing command's first piece brakes at (planning.planner), as the
 # drive follows the braking command with a lag.
-APEX_STOP_ACCEL_M_PER_S2 = 30.0
+APEX_STOP_ACCEL_M_PER_S2 = 60.0
 # [s^4] weight of the integral of zddot_d^2: fixes the trapezoid's free mode of zdot_d,
 # small enough not to change which optimum a cold start finds.
 COMMAND_ACCEL_WEIGHT = 3e-8

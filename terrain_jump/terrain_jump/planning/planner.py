@@ -375,7 +375,7 @@ LANDING_SCREEN_S = 0.4
 LANDING_MAX_SPEED_M_PER_S = 1.0
 # [m/s^2] the command's first piece after the apex brakes the actuator's motion to a stop
 # at this deceleration: in flight that takes |F_m| = a / (1/m_m + 1/(m_r + m_f)), about
-# 10 N here, far inside the force limit; the NLP keeps the stopping distance at half of
+# 21 N here, inside the force limit; the NLP keeps the stopping distance at half of
 # it inside the stroke (nlp.APEX_STOP_ACCEL_M_PER_S2).
 APEX_BRAKE_ACCEL_M_PER_S2 = 2.0 * nlp.APEX_STOP_ACCEL_M_PER_S2
 
