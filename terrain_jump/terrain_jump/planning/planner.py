@@ -79,7 +79,7 @@ __all__ = [
 ]
 
 VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcting re-solve
-MAX_CORRECTIONS = 5
+MAX_CORRECTIONS = 3
 # The check is 0.2 % of the hop (120 um at 60 mm); at 1e-6 the simulated hop is
 # within 1e-7 m of an rtol 1e-10 run and the simulation 30-40 % faster than at 1e-8.
 VERIFY_RTOL = 1e-6
@@ -349,9 +349,10 @@ def verify_solution(step: VerifyInput) -> Verification:
 # falling while the spring stops the rod and the drive brakes it over the stroke instead
 # of through the spring (which bounces the robot off the ground), then holds and
 # returns slowly to 0. Candidates (pre [m], post [m], retract [s], start of the retraction
-# relative to touchdown [s]), tried in order: each of them landed without a bounce
-# within the limits in a search over 216 such candidates for one of the rigid 60 and
-# 100 mm and poppy-seed 120 mm plans (none does for every plan: the landing is open loop).
+# relative to touchdown [s]), tried in order: each of the first eight landed without a
+# bounce within the limits in a search over 216 such candidates for one of the rigid 60
+# and 100 mm and poppy-seed 120 mm plans (none does for every plan: the landing is open
+# loop); the last two are the only ones of 108 within the limits from 150 mm on grains.
 LANDING_CANDIDATES: tuple[tuple[float, float, float, float], ...] = (
     (0.020, 0.020, 0.08, -0.01),
     (0.020, 0.020, 0.10, -0.01),
@@ -361,6 +362,9 @@ LANDING_CANDIDATES: tuple[tuple[float, float, float, float], ...] = (
     (0.020, 0.010, 0.10, -0.01),
     (0.010, 0.020, 0.10, -0.01),
     (0.020, 0.010, 0.05, 0.0),
+    # for the hardest landings (poppy seeds from 150 mm): within the limits, with bounces
+    (0.025, 0.020, 0.06, 0.0),
+    (0.020, 0.020, 0.06, 0.0),
 )
 # The extension is reached at this fraction of the foot's fall from the apex (before
 # touchdown, so the drive has settled on it when the foot hits).

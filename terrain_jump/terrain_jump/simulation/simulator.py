@@ -184,6 +184,7 @@ def simulate(
     if until == "rest":
         return _simulate_to_rest(params, command, rtol=rtol, atol=atol,
                                  saturate_current=saturate_current,
+                                 settle_time_s=settle_time_s,
                                  min_hop_height_m=min_hop_height_m,
                                  event_time_tol_s=event_time_tol_s, max_events=max_events,
                                  rest_speed_m_per_s=rest_speed_m_per_s,
@@ -259,6 +260,7 @@ def _simulate_to_rest(
     rtol: float,
     atol: float,
     saturate_current: bool,
+    settle_time_s: float,
     min_hop_height_m: float,
     event_time_tol_s: float,
     max_events: int,
@@ -276,7 +278,11 @@ def _simulate_to_rest(
     plant.finish()
     rest = plant.rest_state
     t_give_up = command.end_time_s + max_rest_wait_s
-    steps: list[PlantStep] = []
+    # Up to the apex exactly as until="apex" does (one long advance), so both modes agree
+    # on the jump to the last digit; then on in steps, watching for rest.
+    steps: list[PlantStep] = [plant.advance_to(min(command.end_time_s + settle_time_s,
+                                                   t_give_up),
+                                               stop_on=("apex",), samples=True)]
     quiet_since: float | None = None  # start of the current run of quiet samples
     rest_time: float | None = None
     while plant.time_s < t_give_up and plant.halted is None:
