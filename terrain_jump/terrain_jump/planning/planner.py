@@ -79,7 +79,7 @@ __all__ = [
 ]
 
 VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcting re-solve
-MAX_CORRECTIONS = 3
+MAX_CORRECTIONS = 5  # hop miss, limits and contact widening may each need some
 # The check is 0.2 % of the hop (120 um at 60 mm); at 1e-6 the simulated hop is
 # within 1e-7 m of an rtol 1e-10 run and the simulation 30-40 % faster than at 1e-8.
 VERIFY_RTOL = 1e-6

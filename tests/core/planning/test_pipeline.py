@@ -230,7 +230,8 @@ def test_a_plan_that_misses_after_every_correction_fails_verification(rigid):
     assert outcome.corrections == MAX_CORRECTIONS
     hop = outcome.simulation.hop_height_m
     assert abs(hop - 0.06) > VERIFY_TOLERANCE * 0.06
-    assert f"reaches {hop * 1e3:.2f} mm in simulation after 3 corrections" in outcome.message
+    assert (f"reaches {hop * 1e3:.2f} mm in simulation after {MAX_CORRECTIONS} corrections"
+            in outcome.message)
 
 
 def test_a_bad_argument_is_a_request_error_naming_it(rigid):
