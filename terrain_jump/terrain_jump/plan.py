@@ -242,6 +242,8 @@ class Plan:
 _FINITE_SCALARS: tuple[str, ...] = (
     "target_apex_height_m", "predicted_apex_height_m", "liftoff_time_s", "apex_time_s",
     "solve_time_s", "constraint_violation", "objective", "stamp_unix_s",
+    "landing_touchdown_time_s", "landing_peak_motor_force_n", "landing_peak_ground_force_n",
+    "rest_time_s", "settled_stroke_m", "settled_rod_height_m", "settled_foot_height_m",
 )
 _TEXT_FIELDS: tuple[str, ...] = (
     "id", "terrain", "solver_status", "warm_start_from", "parameters_yaml",
@@ -261,10 +263,11 @@ def _check_field_types(plan: Plan, source: str) -> None:
                                 f"{type(getattr(plan, name)).__name__}")
     if not plan.terrain:
         raise PlanFileError(f"{source}: 'terrain' must name a terrain profile, got ''")
-    if isinstance(plan.iterations, bool) or not isinstance(plan.iterations, int) or (
-            plan.iterations < 0):
-        raise PlanFileError(f"{source}: 'iterations' must be an integer >= 0, got "
-                            f"{plan.iterations!r:.50}")
+    for name in ("iterations", "landing_touchdowns"):
+        value = getattr(plan, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise PlanFileError(f"{source}: '{name}' must be an integer >= 0, got "
+                                f"{value!r:.50}")
     if not isinstance(plan.phase_names, list) or not all(
             isinstance(v, str) for v in plan.phase_names):
         raise PlanFileError(f"{source}: 'phase_names' must be a list of strings")
