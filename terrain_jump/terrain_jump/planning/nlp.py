@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -361,6 +362,9 @@ class JumpNLP:
         )
         self._constraints = ca.Function("constraints", [w, target], [ca.vertcat(*g)])
         self._solvers: dict[tuple[Any, ...], ca.Function] = {}
+        # One intermediate callback for all solvers of this NLP; solve() points it at
+        # the caller's should_stop (solves of one NLP do not overlap: IPOPT is not shared).
+        self._stop_check = _StopCheck(self.n_vars, len(self.lbg))
 
     def _node_command_accel(self, w: Any, us: list[list[Any]]) -> list[Any]:
         """zddot_d at every node: the mean slope of zdot_d over the node's intervals."""
@@ -426,6 +430,7 @@ class JumpNLP:
                 # iterations from zeros and lower-effort optima (bench/README.md).
                 "ipopt.corrector_type": "affine",
                 "ipopt.max_soc": 0,
+                "iteration_callback": self._stop_check,
             }
             opts.update(SCALINGS[scaling])
             if warm:
@@ -470,13 +475,29 @@ class JumpNLP:
         max_iter: int = 1000,
         time_limit_s: float = 5.0,
         limit_scale: tuple[float, float] = (1.0, 1.0),
+        should_stop: Callable[[], bool] | None = None,
     ) -> NLPSolution:
         """Solve for one hop height; ``guess`` = (primal, lam_x, lam_g) warm-starts IPOPT.
 
         ``limit_scale`` = (force, stroke) factors (<= 1) tightening the force and
         stroke limits of this solve (the planner's correction when the executed
-        trajectory overshoots a limit between nodes).
+        trajectory overshoots a limit between nodes). ``should_stop`` is asked at every
+        IPOPT iteration; True ends the solve with status ``User_Requested_Stop``.
         """
+        self._stop_check.should_stop = should_stop
+        try:
+            return self._solve(target_height_m, guess, max_iter, time_limit_s, limit_scale)
+        finally:
+            self._stop_check.should_stop = None
+
+    def _solve(
+        self,
+        target_height_m: float,
+        guess: tuple[FloatArray, FloatArray, FloatArray] | None,
+        max_iter: int,
+        time_limit_s: float,
+        limit_scale: tuple[float, float],
+    ) -> NLPSolution:
         if guess is not None and not self.accepts(guess):
             guess = None  # a solution of another formulation: start cold instead
         warm = guess is not None
@@ -554,6 +575,36 @@ class JumpNLP:
             lam_g=np.array(result["lam_g"]).ravel(),
             scaling_fallback=bool(stats.get("fallback", False)),
         )
+
+
+class _StopCheck(ca.Callback):
+    """IPOPT's intermediate callback: ends a solve (User_Requested_Stop) once the
+    ``should_stop`` of the current :meth:`JumpNLP.solve` says so (a node shutting down)."""
+
+    def __init__(self, n_x: int, n_g: int) -> None:
+        ca.Callback.__init__(self)
+        self._dims = {"x": n_x, "lam_x": n_x, "g": n_g, "lam_g": n_g, "f": 1, "lam_p": 1}
+        self.should_stop: Callable[[], bool] | None = None
+        self.construct("jump_stop_check", {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> Any:
+        return ca.Sparsity.dense(self._dims.get(ca.nlpsol_out(i), 0), 1)
+
+    def eval(self, arg: Any) -> list[int]:
+        check = self.should_stop
+        return [1 if check is not None and check() else 0]
 
 
 @lru_cache(maxsize=16)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -167,6 +168,7 @@ class SolveInput:
     # IPOPT's own wall-time limit applies to each solve (solvers are built per limit,
     # so it is the request's limit, not what remains of it).
     time_limit_s: float = DEFAULT_TIME_LIMIT_S
+    should_stop: Callable[[], bool] | None = None  # asked every IPOPT iteration
 
 
 @dataclass(frozen=True)
@@ -191,6 +193,7 @@ def solve_nlp(step: SolveInput) -> Solved:
     solution = step.problem.solve(
         step.aim.nlp_target_m, guess=step.guess, max_iter=step.max_iter,
         time_limit_s=step.time_limit_s, limit_scale=step.aim.limit_scale,
+        should_stop=step.should_stop,
     )
     build_time_s = time.perf_counter() - t0 - solution.solve_time_s
     if solution.success:
@@ -199,6 +202,9 @@ def solve_nlp(step: SolveInput) -> Solved:
     if status == "Maximum_WallTime_Exceeded":
         return Solved(solution, build_time_s, PlanStatus.TIME_LIMIT,
                       f"IPOPT hit the time limit of {step.time_limit_s:g} s ({status})")
+    if status == "User_Requested_Stop":
+        return Solved(solution, build_time_s, PlanStatus.SOLVER_FAILED,
+                      f"the solve was stopped: the planner is shutting down ({status})")
     if status == "Maximum_Iterations_Exceeded":
         why = f"IPOPT hit its iteration limit of {step.max_iter} ({status})"
     else:
@@ -400,6 +406,7 @@ def plan_jump(
     verify: bool = True,
     reachable: tuple[float, float] | None = None,
     target_offset_m: float = 0.0,
+    should_stop: Callable[[], bool] | None = None,
 ) -> PlanOutcome:
     """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
 
@@ -409,7 +416,8 @@ def plan_jump(
     see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve.
     ``reachable`` = (lowest, highest) hop heights of this terrain: a target outside
     is refused (OUT_OF_RANGE) before any solve. ``time_limit_s`` caps the wall-clock
-    time of IPOPT (all solves). Raises
+    time of IPOPT (all solves). ``should_stop`` is asked at every IPOPT iteration: True
+    ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down). Raises
     :class:`~terrain_jump.planning.request.RequestError` for a malformed argument.
     """
     start = time.perf_counter()
@@ -429,7 +437,8 @@ def plan_jump(
     current = begin.guess
     verification: Verification | None = None
     while True:
-        solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s))
+        solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s,
+                                      should_stop))
         tally.add(solved)
         if solved.failure is not None:
             return tally.outcome(solved.failure, f"no plan for {what}: {solved.reason}",

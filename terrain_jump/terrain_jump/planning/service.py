@@ -146,11 +146,14 @@ class PlanningService:
 
     # --- planning -------------------------------------------------------
 
-    def plan(self, request: PlanRequest) -> PlanResponse:
-        """Serve one request; never raises for bad input."""
+    def plan(
+        self, request: PlanRequest, *, should_stop: Callable[[], bool] | None = None
+    ) -> PlanResponse:
+        """Serve one request; never raises for bad input. ``should_stop`` (asked at every
+        IPOPT iteration) ends the solve early when it turns True (a node shutting down)."""
         start = time.perf_counter()
         try:
-            response = self._plan(request)
+            response = self._plan(request, should_stop)
         except RequestError as exc:
             response = PlanResponse(exc.status, str(exc))
         except TerrainJumpError as exc:  # a broken parameter file, say: named in the message
@@ -170,7 +173,9 @@ class PlanningService:
             default_time_limit_s=self.default_time_limit_s,
         )
 
-    def _plan(self, request: PlanRequest) -> PlanResponse:
+    def _plan(
+        self, request: PlanRequest, should_stop: Callable[[], bool] | None = None
+    ) -> PlanResponse:
         job = self.resolve(request)
         target, terrain = job.target_apex_height_m, job.terrain
         params = self.params_for(terrain)
@@ -181,9 +186,10 @@ class PlanningService:
             return PlanResponse(PlanStatus.OUT_OF_RANGE, refusal)
         neighbour = None if job.cold_start else _cached_neighbour(cache, job)
         with self._solve_lock:
-            outcome = _run(params, job, neighbour)
-            if neighbour is not None and outcome.status in _MAYBE_UNREACHABLE:
-                outcome = _run(params, job, None)  # the cached neighbour led nowhere
+            outcome = _run(params, job, neighbour, should_stop)
+            stopped = should_stop is not None and should_stop()
+            if neighbour is not None and outcome.status in _MAYBE_UNREACHABLE and not stopped:
+                outcome = _run(params, job, None, should_stop)  # the neighbour led nowhere
         _store(cache, target, outcome)
         message = outcome.message
         if reachable is None and outcome.status in _MAYBE_UNREACHABLE:
@@ -237,6 +243,7 @@ class PlanningService:
                         params, target, nodes_per_phase=self.default_nodes,
                         guess=None if hit is None else hit.guess,
                         target_offset_m=0.0 if hit is None else hit.target_offset_m,
+                        should_stop=should_stop,
                     )
                 _store(cache, target, outcome)
                 if progress is not None:
@@ -253,7 +260,8 @@ def _cached_neighbour(cache: SolutionCache, job: ResolvedRequest) -> Neighbour |
                      hit.target_offset_m)
 
 
-def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None) -> PlanOutcome:
+def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None,
+         should_stop: Callable[[], bool] | None = None) -> PlanOutcome:
     """The planning pipeline for a resolved request, from ``neighbour`` or from zeros."""
     return plan_jump(
         params, job.target_apex_height_m, nodes_per_phase=job.nodes_per_phase,
@@ -261,6 +269,7 @@ def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None)
         guess_id="" if neighbour is None else neighbour.source,
         time_limit_s=job.time_limit_s,
         target_offset_m=0.0 if neighbour is None else neighbour.target_offset_m,
+        should_stop=should_stop,
     )
 
 
