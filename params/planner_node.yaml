@@ -1,8 +1,10 @@
 # Parameters of the planner node (planner_node/planner_node/planner_node.py).
 # ROS 2 parameter file: `ros2 run planner_node planner_node --ros-args
 # --params-file params/planner_node.yaml`; `terrain-jump launch` passes it.
-# Every value here is checked by the node at start-up (types and ranges): a
-# bad value stops the node with a message naming the parameter.
+# Every value here is checked by the node at start-up (types and ranges; so is
+# every override given to `terrain-jump launch --params`): a bad value stops the
+# node with a message naming the parameter. The node also refuses to start when
+# robot.yaml or a terrain file is unusable, or cache_dir cannot be written.
 planner_node:
   ros__parameters:
     # Directory holding robot.yaml and terrains/*.yaml. "" = this
@@ -17,6 +19,12 @@ planner_node:
     # [s] IPOPT wall-clock limit per solve when a request leaves time_limit 0.
     # Range 0.01..60.
     default_time_limit_s: 2.0
+    # [s] highest time_limit a request may ask for; a request above is refused
+    # (the planner solves one request at a time: one client must not hold it).
+    # The limit bounds IPOPT's solves; building the NLP for a node count the
+    # first time (up to a minute at 201 nodes) and the verification come on top,
+    # and an answer that took longer than its limit says so. Range 0.01..3600.
+    max_time_limit_s: 60.0
     # Solution cache for warm starts. "" = ~/.cache/terrain_jump. Read-only.
     cache_dir: ""
     # true: fill the solution cache in a background thread at start-up (the

@@ -26,7 +26,9 @@ codes) is :mod:`terrain_jump.ros.node`; this file is the planner's own glue.
 
 from __future__ import annotations
 
+import os
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -36,19 +38,17 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from terrain_msgs.msg import JumpPlan
 from terrain_msgs.srv import PlanJump
 
 from terrain_jump import topics
-from terrain_jump.planning.request import (
-    DEFAULT_NODES_PER_PHASE,
-    DEFAULT_TIME_LIMIT_S,
-    NODES_PER_PHASE_RANGE,
-    TIME_LIMIT_RANGE_S,
-)
+from terrain_jump.planning.outcome import PlanStatus
+from terrain_jump.planning.request import PlanRequest, RequestError, ResolvedRequest
 from terrain_jump.ros import conversions
-from terrain_jump.ros.node import ParameterSpec, StartupError, SuiteNode, run_node
+from terrain_jump.ros.node import StartupError, SuiteNode, run_node
 from terrain_jump.ros.qos import qos_profile
+from terrain_jump.suite.parameters import PLANNER_PARAMETERS, ParameterSpec
 
 NODE_NAME = "planner_node"
 
@@ -59,48 +59,20 @@ class _Job:
     started: float  # time.monotonic()
 
 
-# Ranges are enforced by rclpy on the YAML too.
-PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec(
-        "params_dir",
-        "",
-        "Directory with robot.yaml and terrains/*.yaml; empty: the repository's "
-        "params/ (terrain_jump.params.default_params_dir()).",
-        read_only=True,
-    ),
-    ParameterSpec(
-        "default_terrain",
-        "poppy_seeds",
-        "Terrain profile (file name in <params_dir>/terrains/ without .yaml) used "
-        "when a request leaves `terrain` empty.",
-    ),
-    ParameterSpec(
-        "default_nodes_per_phase",
-        DEFAULT_NODES_PER_PHASE,
-        "[-] Collocation nodes per phase when a request leaves nodes_per_phase 0 "
-        "(the paper uses 31).",
-        int_range=NODES_PER_PHASE_RANGE,
-    ),
-    ParameterSpec(
-        "default_time_limit_s",
-        DEFAULT_TIME_LIMIT_S,
-        "[s] IPOPT wall-clock limit per solve when a request leaves time_limit 0.",
-        float_range=TIME_LIMIT_RANGE_S,
-    ),
-    ParameterSpec(
-        "cache_dir",
-        "",
-        "Solution cache directory (warm starts); empty: ~/.cache/terrain_jump.",
-        read_only=True,
-    ),
-    ParameterSpec(
-        "prefill_cache",
-        False,
-        "true: fill the solution cache in a background thread at start-up; "
-        "requests are served between its solves.",
-        read_only=True,
-    ),
-)
+#: The table lives in the core (ROS-free), so `terrain-jump launch --params` checks
+#: overrides against it exactly as rclpy does here.
+PARAMETERS: tuple[ParameterSpec, ...] = PLANNER_PARAMETERS
+#: Requests the /plan_jump server queues (rclpy's default keeps 10 and drops the
+#: rest unanswered under a burst; busy and refused requests are answered in ms).
+SERVICE_QUEUE_DEPTH = 1000
+#: How long start-up looks for another /plan_jump server on the domain [s].
+DISCOVERY_WAIT_S = 1.0
+#: How long stop() waits for the request being served to end [s] (its solve is
+#: stopped at IPOPT's next iteration; building a new NLP cannot be interrupted).
+STOP_WAIT_S = 0.8
+#: Test-only: while the file this names exists, a request that got past the busy
+#: check waits before solving (tests hold a solve open with it, no sleep races).
+TEST_HOLD_ENV = "TERRAIN_JUMP_TEST_HOLD_FILE"
 
 
 class PlannerNode(SuiteNode):
@@ -113,20 +85,30 @@ class PlannerNode(SuiteNode):
 
         self._state_lock = threading.Lock()  # guards _active
         self._active: _Job | None = None
+        self._idle = threading.Event()  # set while no request is being served
+        self._idle.set()
         self._stopping = threading.Event()
         self._prefill_thread: threading.Thread | None = None
 
         self._service = self._make_planning_service()
         self._check_default_terrain()
+        self._check_parameter_files()
+        self._check_cache_dir()
+        self._check_no_other_planner()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._publisher = self.create_publisher(
             JumpPlan, topics.JUMP_PLAN_TOPIC, qos_profile(topics.JUMP_PLAN_QOS)
         )
+        service_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=SERVICE_QUEUE_DEPTH,
+            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+        )
         self._srv = self.create_service(
             PlanJump,
             topics.PLAN_JUMP_SERVICE,
             self._on_plan_jump,
+            qos_profile=service_qos,
             callback_group=ReentrantCallbackGroup(),
         )
         if self.get_parameter("prefill_cache").value:
@@ -138,7 +120,7 @@ class PlannerNode(SuiteNode):
             f"ready: serving {topics.PLAN_JUMP_SERVICE}, latching plans on "
             f"{topics.JUMP_PLAN_TOPIC}; parameters from {self._params_dir}, default terrain "
             f"{self.get_parameter('default_terrain').value!r}, terrains: "
-            f"{', '.join(self._service.known_terrains())}"
+            f"{', '.join(self._service.known_terrains())}; cache {self._service.cache_dir}"
         )
 
     # -- start-up ------------------------------------------------------------
@@ -175,6 +157,63 @@ class PlannerNode(SuiteNode):
                 f"cannot set up the planner from {params_dir}: {type(exc).__name__}: {exc}"
             ) from exc
 
+    def _check_parameter_files(self) -> None:
+        """Load robot.yaml and every terrain file now, so a broken one stops the start
+        (naming file, key and reason) instead of failing every request later."""
+        from terrain_jump.errors import TerrainJumpError
+
+        files = [self._params_dir / "robot.yaml"]
+        files += sorted((self._params_dir / "terrains").glob("*.yaml"))
+        for path in files:
+            try:
+                data = path.read_bytes()
+            except OSError as exc:
+                raise StartupError(f"{path}: cannot read parameter file: {exc.strerror}") from exc
+            try:
+                data.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                line = data[: exc.start].count(b"\n") + 1
+                raise StartupError(
+                    f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} on line {line}); "
+                    f"save the file as UTF-8"
+                ) from exc
+        for terrain in self._service.known_terrains():
+            try:
+                self._service.params_for(terrain)
+            except TerrainJumpError as exc:  # the message names the file and the key
+                raise StartupError(f"bad parameter file for terrain {terrain!r}: {exc}") from exc
+
+    def _check_cache_dir(self) -> None:
+        """Refuse a cache directory that cannot be created or written."""
+        cache_dir = Path(self._service.cache_dir)
+        where = f"parameter cache_dir: the solution cache {str(cache_dir)!r}"
+        if cache_dir.exists() and not cache_dir.is_dir():
+            raise StartupError(f"{where} is not a directory")
+        try:
+            cache_dir.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=cache_dir, prefix=".write_check_"):
+                pass
+        except OSError as exc:
+            raise StartupError(
+                f"{where} cannot be written: {exc.strerror or exc} (give a writable "
+                f"directory, e.g. cache_dir:=/tmp/terrain_jump_cache)"
+            ) from exc
+
+    def _check_no_other_planner(self) -> None:
+        """Refuse to start beside another /plan_jump server: two would share the requests."""
+        probe = self.create_client(PlanJump, topics.PLAN_JUMP_SERVICE)
+        try:
+            found = probe.wait_for_service(timeout_sec=DISCOVERY_WAIT_S)
+        finally:
+            self.destroy_client(probe)
+        if found:
+            domain = os.environ.get("ROS_DOMAIN_ID", "") or "0"
+            raise StartupError(
+                f"another node already serves {topics.PLAN_JUMP_SERVICE} on "
+                f"ROS_DOMAIN_ID={domain} (`ros2 service info {topics.PLAN_JUMP_SERVICE}`); "
+                f"stop it, or start this one on another ROS_DOMAIN_ID"
+            )
+
     def _check_default_terrain(self) -> None:
         terrain = str(self.get_parameter("default_terrain").value)
         reason = self._terrain_problem(terrain)
@@ -199,22 +238,23 @@ class PlannerNode(SuiteNode):
         return SetParametersResult(successful=True)
 
     # -- /plan_jump ----------------------------------------------------------
-    def _make_request(self, request: PlanJump.Request) -> Any:
-        from terrain_jump.planning.request import PlanRequest
-
-        terrain = request.terrain.strip() or str(self.get_parameter("default_terrain").value)
-        nodes = int(request.nodes_per_phase) or int(
-            self.get_parameter("default_nodes_per_phase").value
-        )
-        time_limit = float(request.time_limit) or float(
-            self.get_parameter("default_time_limit_s").value
-        )
+    def _resolve(self, request: PlanJump.Request) -> ResolvedRequest:
+        """The request checked against the current parameters (defaults filled in, the
+        messages quoting them); RequestError naming the field at fault."""
+        max_s = float(self.get_parameter("max_time_limit_s").value)
         return PlanRequest(
             target_apex_height_m=float(request.target_apex_height),
-            terrain=terrain,
-            nodes_per_phase=nodes,
+            terrain=request.terrain.strip(),
+            nodes_per_phase=int(request.nodes_per_phase),
             cold_start=bool(request.cold_start),
-            time_limit_s=time_limit,
+            time_limit_s=float(request.time_limit),
+        ).resolve(
+            known_terrains=self._service.known_terrains(),
+            default_terrain=str(self.get_parameter("default_terrain").value),
+            default_nodes_per_phase=int(self.get_parameter("default_nodes_per_phase").value),
+            default_time_limit_s=float(self.get_parameter("default_time_limit_s").value),
+            max_time_limit_s=max_s,
+            max_time_limit_hint=f" (the node's parameter max_time_limit_s is {max_s:g} s)",
         )
 
     def _busy_message(self, job: _Job) -> str:
@@ -229,14 +269,26 @@ class PlannerNode(SuiteNode):
     ) -> PlanJump.Response:
         terrain = request.terrain.strip() or str(self.get_parameter("default_terrain").value)
         description = f"apex {request.target_apex_height:.4g} m on {terrain}"
+        # Validation first: a malformed request gets its own error, also during a solve.
+        try:
+            job = self._resolve(request)
+        except RequestError as exc:
+            self.get_logger().warning(f"plan_jump {description}: refused: {exc}")
+            return conversions.plan_response(False, str(exc), None)
+        if self._stopping.is_set():
+            return conversions.plan_response(
+                False, f"{PlanStatus.BUSY.value}: the planner node is shutting down", None
+            )
         with self._state_lock:
             if self._active is not None:
                 message = self._busy_message(self._active)
                 self.get_logger().warning(f"plan_jump {description}: {message}")
                 return conversions.plan_response(False, message, None)
             self._active = _Job(description, time.monotonic())
+            self._idle.clear()
         try:
-            return self._plan(request, description)
+            self._hold_for_tests()
+            return self._plan(job, description)
         except Exception as exc:  # never let a request take the node down
             self.get_logger().error(
                 f"plan_jump {description}: internal error:\n{traceback.format_exc()}"
@@ -250,20 +302,45 @@ class PlannerNode(SuiteNode):
         finally:
             with self._state_lock:
                 self._active = None
+                self._idle.set()
 
-    def _plan(self, request: PlanJump.Request, description: str) -> PlanJump.Response:
-        plan_request = self._make_request(request)
-        result = self._service.plan(plan_request)  # never raises for a bad request
+    def _hold_for_tests(self) -> None:
+        """Test-only (TEST_HOLD_ENV): wait while the named file exists, so a test can
+        keep a request in progress for as long as it needs, deterministically."""
+        hold = os.environ.get(TEST_HOLD_ENV, "")
+        if not hold:
+            return
+        while Path(hold).exists() and not self._stopping.is_set():
+            time.sleep(0.02)
+
+    def _plan(self, job: ResolvedRequest, description: str) -> PlanJump.Response:
+        result = self._service.plan(
+            PlanRequest(
+                target_apex_height_m=job.target_apex_height_m, terrain=job.terrain,
+                nodes_per_phase=job.nodes_per_phase, cold_start=job.cold_start,
+                time_limit_s=job.time_limit_s,
+            ),
+            should_stop=self._stopping.is_set,
+        )  # never raises for a bad request
+        message = result.message
+        # The limit bounds IPOPT's solves; say so when the rest (building the NLP of a
+        # new node count, verification, the cache) made the answer take longer.
+        if result.total_time_s > job.time_limit_s + 1.0:
+            message += (
+                f" [{result.total_time_s:.1f} s in all: the time limit of "
+                f"{job.time_limit_s:g} s bounds IPOPT's solves, not building the NLP for "
+                f"a node count the first time, the verification or the cache]"
+            )
         if not result.success or result.plan is None:
-            self.get_logger().warning(f"plan_jump {description}: refused: {result.message}")
-            return conversions.plan_response(False, result.message, None)
+            self.get_logger().warning(f"plan_jump {description}: refused: {message}")
+            return conversions.plan_response(False, message, None)
         plan = result.plan
         if not plan.stamp_unix_s:
             plan.stamp_unix_s = time.time()
-        response = conversions.plan_response(True, result.message, plan)
+        response = conversions.plan_response(True, message, plan)
         self._publisher.publish(response.plan)
         self.get_logger().info(
-            f"plan_jump {description}: {result.message} [plan {plan.id}; "
+            f"plan_jump {description}: {message} [plan {plan.id}; "
             f"{result.total_time_s:.2f} s in all, latched on {topics.JUMP_PLAN_TOPIC}]"
         )
         return response
@@ -286,20 +363,40 @@ class PlannerNode(SuiteNode):
             self.log_info("prefill: done")
 
     def stop(self) -> None:
-        """Stop background work (the prefill) before the node is destroyed.
+        """Stop background work and the request being served before the node is destroyed.
 
-        The prefill stops between two solves; wait for the current one, but
-        less than the launcher's SIGINT time-out (10 s).
+        The solve in progress (a request's, or the prefill's) ends at IPOPT's next
+        iteration; its answer ("stopped") is still sent, the context being up.
         """
         self._stopping.set()
+        if not self._idle.wait(timeout=STOP_WAIT_S):
+            self.log_info("stopping: the request in progress did not end in time")
         if self._prefill_thread is not None and self._prefill_thread.is_alive():
-            self.log_info("stopping: waiting for the prefill's current solve")
-            self._prefill_thread.join(timeout=8.0)
+            self._prefill_thread.join(timeout=STOP_WAIT_S)
+
+    @property
+    def stuck(self) -> bool:
+        """True when work that cannot be interrupted (building an NLP) still runs."""
+        busy = not self._idle.is_set()
+        return busy or (self._prefill_thread is not None and self._prefill_thread.is_alive())
 
 
 def main(args: list[str] | None = None) -> int:
     """Console entry point ``planner_node``; returns the exit code."""
-    return run_node(lambda argv: PlannerNode(argv=argv), NODE_NAME, args)
+    built: list[PlannerNode] = []
+
+    def factory(argv: list[str]) -> PlannerNode:
+        built.append(PlannerNode(argv=argv))
+        return built[-1]
+
+    code = run_node(factory, NODE_NAME, args)
+    if built and built[0].stuck:
+        # A thread in work that cannot be stopped (CasADi building an NLP) would keep
+        # the interpreter alive for up to a minute after "stopped": leave now.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":

@@ -31,6 +31,10 @@ OFFLINE_TIME_LIMIT_S = 5.0
 #: one-solve planner for long. (A request's own limit need only be > 0 and finite: a
 #: client may ask for a tiny one, or wait long for a hard target.)
 TIME_LIMIT_RANGE_S = (0.01, 60.0)
+#: Highest time limit the planner node accepts in a request by default [s] (its
+#: parameter ``max_time_limit_s``), and that parameter's accepted values.
+MAX_TIME_LIMIT_S = 60.0
+MAX_TIME_LIMIT_RANGE_S = (0.01, 3600.0)
 #: How long a client waits for an answer, in multiples of the request's IPOPT time limit
 #: (on top of the wait for the service): a plan can need a few solves (corrections, a
 #: cold retry after a warm start that led nowhere) plus their verification.
@@ -85,10 +89,16 @@ def check_nodes(nodes_per_phase: int, *, name: str = "nodes per phase", hint: st
         )
 
 
-def check_time_limit(time_limit_s: float, *, name: str = "time limit", hint: str = "") -> None:
-    """Refuse a time limit that is not a finite number of seconds > 0."""
+def check_time_limit(time_limit_s: float, *, name: str = "time limit", hint: str = "",
+                     max_s: float = math.inf, max_hint: str = "") -> None:
+    """Refuse a time limit that is not a finite number of seconds in (0, ``max_s``];
+    ``max_hint`` says where the bound comes from (a node's parameter, say)."""
     if not (math.isfinite(time_limit_s) and time_limit_s > 0.0):
         raise RequestError(f"{name} must be > 0 s{hint}, got {time_limit_s!r}", field=name)
+    if time_limit_s > max_s:
+        raise RequestError(
+            f"{name} must be at most {max_s:g} s{max_hint}, got {time_limit_s!r}", field=name
+        )
 
 
 @dataclass(frozen=True)
@@ -119,10 +129,13 @@ class PlanRequest:
         default_terrain: str,
         default_nodes_per_phase: int = DEFAULT_NODES_PER_PHASE,
         default_time_limit_s: float = DEFAULT_TIME_LIMIT_S,
+        max_time_limit_s: float = math.inf,
+        max_time_limit_hint: str = "",
     ) -> ResolvedRequest:
         """This request checked (target, terrain, nodes, time limit, in that order) and
         with its defaults filled in; raises :class:`RequestError` naming the first field
-        at fault."""
+        at fault. A time limit above ``max_time_limit_s`` is refused (the message adds
+        ``max_time_limit_hint``, where that bound comes from)."""
         check_target(self.target_apex_height_m, name="target_apex_height")
         terrain = self.terrain or default_terrain
         if terrain not in known_terrains:
@@ -133,7 +146,9 @@ class PlanRequest:
         nodes = self.nodes_per_phase or default_nodes_per_phase
         check_nodes(nodes, name="nodes_per_phase", hint=f" (0: default {default_nodes_per_phase})")
         time_limit = self.time_limit_s or default_time_limit_s
-        check_time_limit(time_limit, name="time_limit", hint=" (0: default)")
+        check_time_limit(time_limit, name="time_limit",
+                         hint=" (0: default)",
+                         max_s=max_time_limit_s, max_hint=max_time_limit_hint)
         return ResolvedRequest(
             target_apex_height_m=float(self.target_apex_height_m),
             terrain=terrain,

@@ -20,10 +20,11 @@ of :class:`ParameterSpec`; this module gives it
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
@@ -37,8 +38,20 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from terrain_jump.errors import TerrainJumpError
+from terrain_jump.suite.parameters import (
+    ParameterDefault,
+    ParameterSpecError,
+    check_parameter_table,
+)
+from terrain_jump.suite.parameters import ParameterSpec as CoreParameterSpec
+
+__all__ = [
+    "ParameterDefault", "ParameterSpec", "ParameterSpecError", "StartupError", "SuiteNode",
+    "check_parameter_table", "console", "declare_all", "run_node",
+]
 
 #: Exit code of a node that could not start (bad parameter, missing file...).
 EXIT_STARTUP_FAILED = 1
@@ -47,103 +60,52 @@ EXIT_STARTUP_FAILED = 1
 DEFAULT_EXECUTOR_THREADS = 4
 #: How long run_node waits for the executor's callbacks to finish on shutdown [s].
 EXECUTOR_SHUTDOWN_TIMEOUT_S = 5.0
-
-ParameterDefault = bool | int | float | str
-
+#: How often the spin loop looks at the stop flag its signal handler sets [s].
+SPIN_POLL_S = 0.1
 
 class StartupError(TerrainJumpError, RuntimeError):
     """The node cannot start; the message says why and what to do."""
 
 
-class ParameterSpecError(TerrainJumpError, ValueError):
-    """A node's parameter table is inconsistent (a programming error, found at import)."""
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One declared parameter of a node.
-
-    The ROS type follows the default's Python type (bool, int, float, str), as
-    rclpy infers it; a range must match that type and contain the default.
-    Descriptions start with the unit in brackets when there is one (``[s] ...``).
-    """
-
-    name: str
-    default: ParameterDefault
-    description: str
-    read_only: bool = False
-    int_range: tuple[int, int] | None = None
-    float_range: tuple[float, float] | None = None
-
-    def __post_init__(self) -> None:
-        where = f"parameter {self.name!r}"
-        if not self.name or not self.description.strip():
-            raise ParameterSpecError(f"{where}: a parameter needs a name and a description")
-        if not isinstance(self.default, (bool, int, float, str)):
-            raise ParameterSpecError(
-                f"{where}: default {self.default!r} is a {type(self.default).__name__}; "
-                f"expected bool, int, float or str"
-            )
-        if self.int_range is not None and self.float_range is not None:
-            raise ParameterSpecError(f"{where}: give an integer or a float range, not both")
-        if self.int_range is not None:
-            self._check_range(self.int_range, int, "an integer range")
-        if self.float_range is not None:
-            self._check_range(self.float_range, float, "a float range")
-
-    def _check_range(self, bounds: tuple[Any, Any], kind: type, label: str) -> None:
-        where = f"parameter {self.name!r}"
-        # bool is an int in Python, but a ROS bool has no range.
-        if type(self.default) is not kind:
-            raise ParameterSpecError(
-                f"{where}: {label} needs a default of type {kind.__name__}, got "
-                f"{self.default!r}"
-            )
-        low, high = bounds
-        if not low <= high:
-            raise ParameterSpecError(f"{where}: empty range [{low}, {high}]")
-        if not low <= self.default <= high:
-            raise ParameterSpecError(
-                f"{where}: default {self.default!r} is outside its range [{low}, {high}]"
-            )
+class ParameterSpec(CoreParameterSpec):
+    """A :class:`terrain_jump.suite.parameters.ParameterSpec` that knows its ROS
+    descriptor (the tables themselves are ROS-free, so the launcher reads them too)."""
 
     @property
     def type(self) -> int:
         """The ``rcl_interfaces/ParameterType`` constant of this parameter."""
-        if isinstance(self.default, bool):  # before int: bool is an int subclass
-            return int(ParameterType.PARAMETER_BOOL)
-        if isinstance(self.default, int):
-            return int(ParameterType.PARAMETER_INTEGER)
-        if isinstance(self.default, float):
-            return int(ParameterType.PARAMETER_DOUBLE)
-        return int(ParameterType.PARAMETER_STRING)
+        return ros_type(self)
 
     def descriptor(self) -> ParameterDescriptor:
         """The ParameterDescriptor rclpy declares the parameter with."""
-        d = ParameterDescriptor(
-            name=self.name, description=self.description, type=self.type,
-            read_only=self.read_only,
-        )
-        if self.float_range is not None:
-            low, high = self.float_range
-            d.floating_point_range = [
-                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
-            ]
-        if self.int_range is not None:
-            low_i, high_i = self.int_range
-            d.integer_range = [IntegerRange(from_value=int(low_i), to_value=int(high_i), step=1)]
-        return d
+        return descriptor_of(self)
 
 
-def check_parameter_table(specs: Iterable[ParameterSpec]) -> tuple[ParameterSpec, ...]:
-    """The table as a tuple; ParameterSpecError when a name appears twice."""
-    table = tuple(specs)
-    seen: set[str] = set()
-    for spec in table:
-        if spec.name in seen:
-            raise ParameterSpecError(f"parameter {spec.name!r} appears twice in the table")
-        seen.add(spec.name)
-    return table
+def ros_type(spec: CoreParameterSpec) -> int:
+    """The ``rcl_interfaces/ParameterType`` constant of a parameter."""
+    return int({
+        "bool": ParameterType.PARAMETER_BOOL,
+        "integer": ParameterType.PARAMETER_INTEGER,
+        "double": ParameterType.PARAMETER_DOUBLE,
+        "string": ParameterType.PARAMETER_STRING,
+    }[spec.type_name])
+
+
+def descriptor_of(spec: CoreParameterSpec) -> ParameterDescriptor:
+    """The ParameterDescriptor rclpy declares a parameter with."""
+    d = ParameterDescriptor(
+        name=spec.name, description=spec.description, type=ros_type(spec),
+        read_only=spec.read_only,
+    )
+    if spec.float_range is not None:
+        low, high = spec.float_range
+        d.floating_point_range = [
+            FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
+        ]
+    if spec.int_range is not None:
+        low_i, high_i = spec.int_range
+        d.integer_range = [IntegerRange(from_value=int(low_i), to_value=int(high_i), step=1)]
+    return d
 
 
 def params_files_from_argv(argv: Sequence[str]) -> list[str]:
@@ -161,7 +123,7 @@ def console(name: str, text: str) -> None:
     print(f"[INFO] [{time.time():.9f}] [{name}]: {text}", file=sys.stderr, flush=True)
 
 
-def declare_all(node: Node, specs: Sequence[ParameterSpec], argv: Sequence[str]) -> None:
+def declare_all(node: Node, specs: Sequence[CoreParameterSpec], argv: Sequence[str]) -> None:
     """Declare every parameter of ``specs`` on ``node``, then refuse unknown keys.
 
     rclpy ignores keys of the params file that no one declares: a typo would
@@ -174,7 +136,7 @@ def declare_all(node: Node, specs: Sequence[ParameterSpec], argv: Sequence[str])
     # A name twice would surface as rclpy's ParameterAlreadyDeclaredException,
     # which run_node would blame on the parameter files.
     for spec in check_parameter_table(specs):
-        node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        node.declare_parameter(spec.name, spec.default, descriptor_of(spec))
     overrides = getattr(node, "_parameter_overrides", {}) or {}
     unknown = sorted(n for n in overrides if not node.has_parameter(n))
     if unknown:
@@ -198,7 +160,7 @@ class SuiteNode(Node):
     a value out of range or of the wrong type.
     """
 
-    PARAMETERS: tuple[ParameterSpec, ...] = ()
+    PARAMETERS: tuple[CoreParameterSpec, ...] = ()
 
     def __init__(
         self, node_name: str, *, argv: Sequence[str] | None = None, **node_kwargs: Any
@@ -225,18 +187,33 @@ def run_node(
     *,
     num_threads: int = DEFAULT_EXECUTOR_THREADS,
 ) -> int:
-    """Run one node until Ctrl-C / shutdown; the body of a node's ``main()``.
+    """Run one node until SIGINT / SIGTERM / shutdown; the body of a node's ``main()``.
 
     ``factory(argv)`` builds the node (``argv``: ``args``, else ``sys.argv``).
-    Returns the exit code: 0 after a clean stop (SIGINT, an external
+    Returns the exit code: 0 after a clean stop (SIGINT, SIGTERM, an external
     shutdown), 1 when the node cannot start (StartupError, or a parameter
-    rclpy refuses), logged as FATAL ``cannot start: ...``. On the way out the
-    node's ``stop()`` runs (when it has one), the executor is shut down, a
-    ``stopped`` line is printed after a clean run, and the context is shut
-    down.
+    rclpy refuses), logged as FATAL ``cannot start: ...``.
+
+    Signals (when called in the main thread): SIGINT and SIGTERM only ask the
+    spin loop to stop; rclpy's own handlers are not installed, because they shut
+    the context down at once, so the answer of a request being served could not
+    be sent any more ("cannot use Destroyable"), and a second SIGINT (``ros2
+    launch`` sends one to the process group and one to the node) raised
+    KeyboardInterrupt in the clean-up. On the way out the node's ``stop()`` runs
+    with the context still up (it ends background work and in-flight requests),
+    then the executor is shut down, a ``stopped`` line is printed after a clean
+    run, the node is destroyed, the context shut down and the previous signal
+    handlers put back.
     """
     argv = list(sys.argv if args is None else args)
-    rclpy.init(args=args)
+    stop_requested = threading.Event()
+    previous: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda _signum, _frame: stop_requested.set())
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    else:  # signals belong to the main thread: leave them to rclpy
+        rclpy.init(args=args)
     logger = rclpy.logging.get_logger(node_name)
     node: Node | None = None
     executor = MultiThreadedExecutor(num_threads=num_threads)
@@ -244,7 +221,9 @@ def run_node(
     try:
         node = factory(argv)
         executor.add_node(node)
-        executor.spin()
+        # spin_once with a time-out: the Python signal handler runs between two calls.
+        while not stop_requested.is_set() and node.context.ok():
+            executor.spin_once(timeout_sec=SPIN_POLL_S)
     except StartupError as exc:
         logger.fatal(f"cannot start: {exc}")
         code = EXIT_STARTUP_FAILED
@@ -265,4 +244,6 @@ def run_node(
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
