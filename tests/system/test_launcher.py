@@ -465,15 +465,18 @@ def test_launch_with_nothing_sourced_reports_the_planner_refusing_a_bad_paramete
 ) -> None:
     """The real planner node, started by `.venv/bin/terrain-jump launch` from a
     bare environment, refuses an out-of-range parameter; the launcher says
-    which node died, how, and shows the node's own explanation."""
-    override = write_params(tmp_path / "o.yaml", "planner_node", default_nodes_per_phase=1000)
+    which node died, how, and shows the node's own explanation. (An out-of-range
+    value such as default_nodes_per_phase: 1000 is refused by the launcher itself
+    now, test_launch_checks_overrides_as_the_node_does; an unknown terrain only the
+    node can tell.)"""
+    override = write_params(tmp_path / "o.yaml", "planner_node", default_terrain="moon_dust")
     logs = tmp_path / "logs"
     result = run_cli("--params", str(override), "--log-dir", str(logs))
     out = result.stdout + result.stderr
     assert result.returncode == 1, out
     assert "started planner_node (pid" in out
     assert "node planner_node died: exited with code 1" in out
-    assert "default_nodes_per_phase" in out  # from the node's log tail
+    assert "'moon_dust' is not in" in out  # from the node's log tail
     run_dirs = [p for p in logs.iterdir() if p.is_dir() and not p.is_symlink()]
     assert len(run_dirs) == 1
     assert (run_dirs[0] / "planner_node.log").is_file()
@@ -486,3 +489,45 @@ def test_launch_without_a_built_workspace_says_to_run_make_setup(tmp_path: Path)
     assert result.returncode == 2
     assert "terrain-jump launch: error:" in result.stderr and "make setup" in result.stderr
     assert not (tmp_path / "logs").exists()
+
+
+@pytest.mark.parametrize(
+    ("params", "expected"),
+    [
+        ('default_nodes_per_phase: "11"',
+         "default_nodes_per_phase must be of type integer (as the node declares it), got "
+         "'11' (string)"),
+        ("default_nodes_per_phase: 1000", "default_nodes_per_phase must be in [5, 201], got 1000"),
+        ("default_time_limit_s: 2", "default_time_limit_s must be of type double"),
+        ("max_time_limit_s: 100000.0", "max_time_limit_s must be in [0.01, 3600]"),
+        ("prefill_cache: 1", "prefill_cache must be of type bool"),
+        ("default_terain: rigid", "unknown parameter 'default_terain' for node 'planner_node'"),
+    ],
+)
+def test_launch_checks_overrides_as_the_node_does(
+    tmp_path: Path, params: str, expected: str
+) -> None:
+    """A wrongly typed or out-of-range override of --params is refused before any node
+    starts (it was silently ignored: the node planned with 31 nodes for "11"), with the
+    reason rclpy would give; the same file given to the node alone is refused too."""
+    override = tmp_path / "o.yaml"
+    override.write_text(f"planner_node:\n  ros__parameters:\n    {params}\n", encoding="utf-8")
+    result = run_cli("--params", str(override), "--log-dir", str(tmp_path / "logs"))
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert expected in result.stderr, result.stderr
+    assert "started planner_node" not in result.stdout + result.stderr
+
+
+def test_check_params_file_refuses_a_file_that_is_not_utf8(tmp_path: Path) -> None:
+    path = tmp_path / "o.yaml"
+    path.write_bytes(b"planner_node:\n  ros__parameters:\n    default_terrain: r\xe9\n")
+    with pytest.raises(launcher.LaunchError, match=r"not UTF-8 text \(byte 0xe9"):
+        launcher.check_params_file(path, ["planner_node"])
+
+
+def test_the_planner_table_in_the_core_is_the_one_the_node_declares() -> None:
+    from planner_node import planner_node
+    from terrain_jump.suite.parameters import NODE_PARAMETERS
+
+    assert planner_node.PlannerNode.PARAMETERS is NODE_PARAMETERS["planner_node"]
+    assert [n.executable for n in get_profile("sim").nodes] == list(NODE_PARAMETERS)

@@ -35,6 +35,7 @@ from typing import IO, Any
 import yaml
 
 from terrain_jump.errors import TerrainJumpError
+from terrain_jump.suite.parameters import NODE_PARAMETERS, ParameterSpec
 from terrain_jump.suite.profiles import NodeSpec, Profile
 
 #: How long nodes get to exit after SIGINT, then after SIGTERM [s].
@@ -114,9 +115,20 @@ def _section_matches(section: str, node_name: str) -> bool:
     return s == node_name
 
 
-def check_params_file(path: Path, node_names: Sequence[str]) -> None:
-    """Refuse a ROS params file that is missing, not YAML, not in the
-    ``node: ros__parameters: {...}`` shape, or names a node the profile lacks."""
+def check_params_file(
+    path: Path,
+    node_names: Sequence[str],
+    tables: Mapping[str, Sequence[ParameterSpec]] | None = None,
+) -> None:
+    """Refuse a ROS params file that is missing, not UTF-8 YAML, not in the
+    ``node: ros__parameters: {...}`` shape, or names a node the profile lacks.
+
+    ``tables`` (node name -> its parameter table, :mod:`terrain_jump.suite.parameters`)
+    also checks every value as the node would (rclpy's types and the declared ranges)
+    and refuses a key the node does not declare: a value the node refuses must not
+    pass here, or the launcher would start a node that dies at once (or, for an
+    override rclpy drops, one that runs with its default).
+    """
     where = str(path)
     if not path.is_file():
         raise LaunchError(f"params file {where} does not exist")
@@ -124,6 +136,11 @@ def check_params_file(path: Path, node_names: Sequence[str]) -> None:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise LaunchError(f"params file {where}: cannot read it: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise LaunchError(
+            f"params file {where}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+            f"offset {exc.start}); save it as UTF-8"
+        ) from None
     except yaml.YAMLError as exc:
         raise LaunchError(f"params file {where}: not valid YAML: {exc}") from None
     if not isinstance(data, dict) or not data:
@@ -149,6 +166,39 @@ def check_params_file(path: Path, node_names: Sequence[str]) -> None:
                 f"params file {where}: section {section!r} matches no node of this "
                 f"profile (nodes: {', '.join(node_names)}; '/**' means all)"
             )
+        for name in node_names:
+            table = (tables or {}).get(name)
+            if table is not None and _section_matches(section, name):
+                _check_values(where, section, name, body["ros__parameters"], table)
+
+
+#: Parameters rclpy declares on every node itself (both booleans).
+ROS_BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+def _check_values(where: str, section: str, node: str, values: Mapping[Any, Any],
+                  table: Sequence[ParameterSpec]) -> None:
+    """Check one section's values against a node's parameter table (see above)."""
+    specs = {spec.name: spec for spec in table}
+    for key, value in values.items():
+        if str(key) in ROS_BUILTIN_PARAMETERS:
+            if not isinstance(value, bool):
+                raise LaunchError(
+                    f"params file {where}: {section}.ros__parameters.{key}: must be of "
+                    f"type bool, got {value!r}"
+                )
+            continue
+        spec = specs.get(str(key))
+        if spec is None:
+            raise LaunchError(
+                f"params file {where}: {section}.ros__parameters: unknown parameter "
+                f"{key!r} for node {node!r}; it knows: {', '.join(specs)}"
+            )
+        reason = spec.check_value(value)
+        if reason:
+            raise LaunchError(
+                f"params file {where}: {section}.ros__parameters.{key}: {reason}"
+            )
 
 
 def resolve_nodes(
@@ -160,13 +210,15 @@ def resolve_nodes(
 ) -> list[ResolvedNode]:
     """Commands for every node of a profile; LaunchError before anything starts."""
     names = [n.name for n in profile.nodes]
+    tables = {n.name: NODE_PARAMETERS[n.executable] for n in profile.nodes
+              if n.executable in NODE_PARAMETERS}
     if params_override is not None:
-        check_params_file(params_override, names)
+        check_params_file(params_override, names, tables)
     resolved = []
     for spec in profile.nodes:
         exe = find_executable(spec.package, spec.executable, env)
         own = params_dir / spec.params_file
-        check_params_file(own, [spec.name])
+        check_params_file(own, [spec.name], tables)
         files = [own] + ([params_override] if params_override is not None else [])
         resolved.append(ResolvedNode(spec, node_command(exe, files, spec.name), files))
     return resolved
