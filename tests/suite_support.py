@@ -44,8 +44,9 @@ class Suite:
 
 
 def start_suite(tmp: Path, planner_params: dict[str, object], *,
-                ready_timeout_s: float = 60.0) -> Suite:
-    """Launch the sim suite with a planner_node override file; wait until it is ready."""
+                ready_timeout_s: float = 60.0, env: dict[str, str] | None = None) -> Suite:
+    """Launch the sim suite with a planner_node override file; wait until it is ready.
+    ``env``: variables added to the fresh shell's environment (the nodes inherit them)."""
     override = tmp / "override.yaml"
     body = "".join(f"    {k}: {v!r}\n" for k, v in planner_params.items())
     override.write_text(f"planner_node:\n  ros__parameters:\n{body}", encoding="utf-8")
@@ -54,7 +55,7 @@ def start_suite(tmp: Path, planner_params: dict[str, object], *,
         proc = subprocess.Popen(
             [str(TERRAIN_JUMP), "launch", "sim", "--params", str(override),
              "--log-dir", str(tmp / "logs")],
-            stdout=out, stderr=subprocess.STDOUT, env=bare_env(), text=True,
+            stdout=out, stderr=subprocess.STDOUT, env=bare_env() | (env or {}), text=True,
         )
     suite = Suite(proc, tmp / "logs", out_path)
     deadline = time.monotonic() + ready_timeout_s
@@ -79,3 +80,60 @@ def stop_suite(suite: Suite, *, graceful: bool = True) -> None:
             pass
     suite.proc.kill()
     suite.proc.wait()
+
+
+#: Test-only variable of the planner node: while the file it names exists, a request
+#: that got past the busy check waits before solving (planner_node.TEST_HOLD_ENV).
+HOLD_ENV = "TERRAIN_JUMP_TEST_HOLD_FILE"
+
+
+class PlannerProcess:
+    """The real planner node as a process of its own (no launcher), logging to a file.
+
+    ``params``: its parameter overrides (cache_dir defaults to ``tmp/cache``, the
+    prefill is off); ``env``: variables added to a fresh shell's environment.
+    """
+
+    def __init__(self, tmp: Path, params: dict[str, object] | None = None, *,
+                 env: dict[str, str] | None = None, name: str = "planner") -> None:
+        from terrain_jump.suite import launcher, workspace
+
+        values: dict[str, object] = {"cache_dir": str(tmp / "cache"), "prefill_cache": False}
+        values.update(params or {})
+        self.params_file = tmp / f"{name}.yaml"
+        body = "".join(f"    {k}: {v!r}\n" for k, v in values.items())
+        self.params_file.write_text(f"planner_node:\n  ros__parameters:\n{body}",
+                                    encoding="utf-8")
+        ros_env = workspace.ros_environment(base=bare_env() | (env or {}))
+        exe = launcher.find_executable("planner_node", "planner_node", ros_env)
+        self.log = tmp / f"{name}.log"
+        with self.log.open("w") as out:
+            self.proc = subprocess.Popen(
+                [str(exe), "--ros-args", "--params-file", str(self.params_file)],
+                stdout=out, stderr=subprocess.STDOUT, env=ros_env, text=True,
+            )
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def wait_for(self, text: str, timeout_s: float = 60.0, count: int = 1) -> None:
+        """Wait until ``text`` appears ``count`` times in the log (AssertionError if the
+        process ends first, or after ``timeout_s``: a guard against a hang)."""
+        deadline = time.monotonic() + timeout_s
+        while self.output().count(text) < count:
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"no {text!r} from the planner:\n{self.output()}")
+            time.sleep(0.05)
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        self.wait_for("ready:", timeout_s)
+
+    def close(self) -> None:
+        """Stop it if it still runs (SIGINT, then SIGKILL)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=15)

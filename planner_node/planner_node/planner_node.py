@@ -38,7 +38,6 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from terrain_msgs.msg import JumpPlan
 from terrain_msgs.srv import PlanJump
 
@@ -47,7 +46,7 @@ from terrain_jump.planning.outcome import PlanStatus
 from terrain_jump.planning.request import PlanRequest, RequestError, ResolvedRequest
 from terrain_jump.ros import conversions
 from terrain_jump.ros.node import StartupError, SuiteNode, run_node
-from terrain_jump.ros.qos import qos_profile
+from terrain_jump.ros.qos import plan_jump_qos, qos_profile
 from terrain_jump.suite.parameters import PLANNER_PARAMETERS, ParameterSpec
 
 NODE_NAME = "planner_node"
@@ -62,9 +61,6 @@ class _Job:
 #: The table lives in the core (ROS-free), so `terrain-jump launch --params` checks
 #: overrides against it exactly as rclpy does here.
 PARAMETERS: tuple[ParameterSpec, ...] = PLANNER_PARAMETERS
-#: Requests the /plan_jump server queues (rclpy's default keeps 10 and drops the
-#: rest unanswered under a burst; busy and refused requests are answered in ms).
-SERVICE_QUEUE_DEPTH = 1000
 #: How long start-up looks for another /plan_jump server on the domain [s].
 DISCOVERY_WAIT_S = 1.0
 #: How long stop() waits for the request being served to end [s] (its solve is
@@ -100,15 +96,11 @@ class PlannerNode(SuiteNode):
         self._publisher = self.create_publisher(
             JumpPlan, topics.JUMP_PLAN_TOPIC, qos_profile(topics.JUMP_PLAN_QOS)
         )
-        service_qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=SERVICE_QUEUE_DEPTH,
-            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-        )
         self._srv = self.create_service(
             PlanJump,
             topics.PLAN_JUMP_SERVICE,
             self._on_plan_jump,
-            qos_profile=service_qos,
+            qos_profile=plan_jump_qos(),  # a deep queue: no request lost to a burst
             callback_group=ReentrantCallbackGroup(),
         )
         if self.get_parameter("prefill_cache").value:
@@ -287,6 +279,7 @@ class PlannerNode(SuiteNode):
             self._active = _Job(description, time.monotonic())
             self._idle.clear()
         try:
+            self.get_logger().info(f"plan_jump {description}: planning")
             self._hold_for_tests()
             return self._plan(job, description)
         except Exception as exc:  # never let a request take the node down

@@ -32,6 +32,7 @@ from terrain_jump.errors import TerrainJumpError
 from terrain_jump.plan import Plan
 from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S, SOLVES_PER_REQUEST
 from terrain_jump.ros import conversions
+from terrain_jump.ros.qos import plan_jump_qos
 
 
 class NoServiceError(TerrainJumpError, RuntimeError):
@@ -102,6 +103,9 @@ class PlanJumpClient:
 
     #: The service type, for building requests without importing terrain_msgs.
     PlanJump = PlanJump
+    #: How long the server may be missing from the graph during a call before the call
+    #: gives up on it [s].
+    vanish_grace_s: float = 2.0
 
     def __init__(
         self, *, node_name: str = "terrain_jump_client", domain: int | None = None
@@ -115,7 +119,9 @@ class PlanJumpClient:
         self._node = rclpy.create_node(node_name, context=self._context)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
-        self._client = self._node.create_client(PlanJump, topics.PLAN_JUMP_SERVICE)
+        self._client = self._node.create_client(
+            PlanJump, topics.PLAN_JUMP_SERVICE, qos_profile=plan_jump_qos()
+        )
         self._lock = threading.Lock()
 
     def __enter__(self) -> PlanJumpClient:
@@ -171,7 +177,8 @@ class PlanJumpClient:
     def call(
         self, request: Any, timeout_s: float, *, should_stop: Callable[[], bool] | None = None
     ) -> CallResult:
-        """Send one request and wait for its answer; NoServiceError on time-out.
+        """Send one request and wait for its answer; NoServiceError on time-out, or
+        when the server leaves the graph (for ``vanish_grace_s``) before answering.
 
         The round trip is measured from just before ``call_async`` to the
         moment the executor has the response here.
@@ -180,10 +187,24 @@ class PlanJumpClient:
             start = time.perf_counter()
             future = self._client.call_async(request)
             deadline = time.monotonic() + timeout_s
+            gone_since: float | None = None  # when the server was last seen leaving
             while not future.done():
-                left = deadline - time.monotonic()
-                if left <= 0 or (should_stop is not None and should_stop()):
+                now = time.monotonic()
+                left = deadline - now
+                # A server that died cannot answer: notice it in seconds, not at the
+                # end of the whole limit (discovery may blink, so allow a grace).
+                if self._client.service_is_ready():
+                    gone_since = None
+                elif gone_since is None:
+                    gone_since = now
+                vanished = gone_since is not None and now - gone_since >= self.vanish_grace_s
+                if left <= 0 or vanished or (should_stop is not None and should_stop()):
                     self._client.remove_pending_request(future)
+                    if vanished:
+                        raise NoServiceError(
+                            f"{topics.PLAN_JUMP_SERVICE} on ROS_DOMAIN_ID={self.domain} went "
+                            f"away before answering (the planner node stopped or died)"
+                        )
                     if left <= 0:
                         raise NoServiceError(
                             f"{topics.PLAN_JUMP_SERVICE} on ROS_DOMAIN_ID={self.domain} gave no "
