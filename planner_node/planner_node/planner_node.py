@@ -318,7 +318,7 @@ class PlannerNode(SuiteNode):
         message = result.message
         # The limit bounds IPOPT's solves; say so when the rest (building the NLP of a
         # new node count, verification, the cache) made the answer take longer.
-        if result.total_time_s > job.time_limit_s + 1.0:
+        if result.total_time_s > job.time_limit_s:
             message += (
                 f" [{result.total_time_s:.1f} s in all: the time limit of "
                 f"{job.time_limit_s:g} s bounds IPOPT's solves, not building the NLP for "

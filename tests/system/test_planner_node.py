@@ -30,7 +30,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from terrain_msgs.msg import JumpPlan  # noqa: E402
 from terrain_msgs.srv import PlanJump  # noqa: E402
 
-from suite_support import Suite, bare_env, start_suite, stop_suite  # noqa: E402
+from suite_support import HOLD_ENV, Suite, bare_env, start_suite, stop_suite  # noqa: E402
 from terrain_jump.ros import conversions  # noqa: E402
 from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
@@ -89,9 +89,16 @@ def test_planner_refuses_bad_parameters_at_start_up(
 
 
 @pytest.fixture(scope="module")
-def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Suite]:
+def hold_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """While this file exists, the node holds a request that got past the busy check
+    (its test-only HOLD_ENV); absent by default."""
+    return tmp_path_factory.mktemp("hold") / "hold"
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory: pytest.TempPathFactory, hold_file: Path) -> Iterator[Suite]:
     tmp = tmp_path_factory.mktemp("suite")
-    s = start_suite(tmp, {"cache_dir": str(tmp / "cache")})
+    s = start_suite(tmp, {"cache_dir": str(tmp / "cache")}, env={HOLD_ENV: str(hold_file)})
     yield s
     stop_suite(s, graceful=False)
 
@@ -172,29 +179,49 @@ def test_bad_requests_get_a_reason_not_a_crash(client: Client, req, expected: st
     assert len(response.plan.time) == 0
 
 
-def test_a_concurrent_request_is_busy_and_parameters_stay_responsive(client: Client) -> None:
+def test_a_concurrent_request_is_busy_and_parameters_stay_responsive(
+    client: Client, suite: Suite, hold_file: Path
+) -> None:
+    """Deterministic: the first request is held open (the node's test-only hold file)
+    until the checks are done, so they always run during its "solve" (a sleep race
+    decided that before, and the checks could be skipped)."""
     from rcl_interfaces.srv import GetParameters
 
-    slow = request(0.06, "poppy_seeds", nodes_per_phase=201, cold_start=True, time_limit=30.0)
-    first = client.plan_jump.call_async(slow)
-    time.sleep(0.3)  # let it start solving
-    second = client.call(client.plan_jump, request(0.05, "rigid"), timeout_s=5.0)
-    get_params = client.node.create_client(GetParameters, "/planner_node/get_parameters")
-    assert get_params.wait_for_service(timeout_sec=5.0)
-    t0 = time.monotonic()
-    values = client.call(
-        get_params, GetParameters.Request(names=["default_terrain"]), timeout_s=5.0
-    )
-    answered_in = time.monotonic() - t0
-    still_solving = not first.done()
+    hold_file.touch()
+    try:
+        first = client.plan_jump.call_async(request(0.06, "poppy_seeds", time_limit=30.0))
+        deadline = time.monotonic() + 30
+        while "apex 0.06 m on poppy_seeds: planning" not in suite.planner_log():
+            assert time.monotonic() < deadline, suite.planner_log()
+            time.sleep(0.02)
+        second = client.call(client.plan_jump, request(0.05, "rigid"), timeout_s=5.0)
+        invalid = client.call(client.plan_jump, request(-0.01, "rigid"), timeout_s=5.0)
+        get_params = client.node.create_client(GetParameters, "/planner_node/get_parameters")
+        assert get_params.wait_for_service(timeout_sec=5.0)
+        values = client.call(
+            get_params, GetParameters.Request(names=["default_terrain"]), timeout_s=5.0
+        )
+        assert not first.done()  # all of the above was answered during the first request
+    finally:
+        hold_file.unlink(missing_ok=True)
+    assert not second.success and second.message.startswith("busy:"), second.message
+    # Validation comes before busy: an invalid request gets its own error.
+    assert not invalid.success and "target_apex_height must be > 0" in invalid.message
+    assert values.values[0].string_value
     deadline = time.monotonic() + 120
     while not first.done() and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert first.done()
-    if still_solving:  # the checks below are only meaningful during the solve
-        assert not second.success and second.message.startswith("busy:"), second.message
-        assert answered_in < 1.0
-    assert values.values[0].string_value
+    assert first.done() and first.result().success, first.result().message
+
+
+def test_an_answer_that_took_longer_than_its_limit_says_what_the_limit_covers(
+    client: Client,
+) -> None:
+    """time_limit bounds IPOPT's solves; the rest (verification, a first NLP build) is
+    named when the answer took longer (30 s limit, 44 s until the answer before)."""
+    response = client.call(client.plan_jump, request(0.05, "rigid", cold_start=True,
+                                                     time_limit=0.01))
+    assert "the time limit of 0.01 s bounds IPOPT's solves" in response.message, response.message
 
 
 def test_parameters_are_checked_at_run_time(client: Client) -> None:

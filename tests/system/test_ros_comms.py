@@ -331,6 +331,63 @@ def test_plan_jump_failure_carries_the_reason(client_node: Any, server_process: 
     assert len(resp.plan.z_d) == 0
 
 
+# --- across processes, against the real planner node -------------------------------
+
+
+@pytest.fixture
+def real_planner(tmp_path: Path) -> Iterator[Any]:
+    """The real planner node as a process of its own, on this run's domain."""
+    from suite_support import PlannerProcess
+
+    planner = PlannerProcess(tmp_path)
+    try:
+        planner.wait_ready()
+        yield planner
+    finally:
+        planner.close()
+
+
+def call_real_plan_jump(node: Any, **fields: Any) -> Any:
+    from terrain_msgs.srv import PlanJump
+
+    from terrain_jump import topics
+
+    client = node.create_client(PlanJump, topics.PLAN_JUMP_SERVICE)
+    try:
+        assert client.wait_for_service(timeout_sec=20.0), "/plan_jump not discovered"
+        return wait_for(client.call_async(PlanJump.Request(**fields)), 120.0,
+                        "the planner's PlanJump reply")
+    finally:
+        node.destroy_client(client)
+
+
+def test_plan_jump_across_processes_against_the_real_planner(
+    client_node: Any, real_planner: Any
+) -> None:
+    """The same call as above, served by the planner node: a verified plan crosses
+    the process boundary and converts back to a valid core Plan."""
+    from terrain_jump.ros import conversions
+
+    resp = call_real_plan_jump(client_node, target_apex_height=0.06, terrain="poppy_seeds",
+                               time_limit=30.0)
+    assert resp.success, resp.message
+    plan = conversions.msg_to_plan(resp.plan)  # validates the plan
+    assert plan.terrain == "poppy_seeds"
+    assert plan.target_apex_height_m == pytest.approx(0.06)
+    assert abs(plan.predicted_apex_height_m - 0.06) < 0.005
+    assert len(resp.plan.time) == len(resp.plan.z_d) > 31
+    assert list(resp.plan.phase_start_index)[0] == 0
+
+
+def test_plan_jump_failure_across_processes_carries_the_planners_reason(
+    client_node: Any, real_planner: Any
+) -> None:
+    resp = call_real_plan_jump(client_node, target_apex_height=-0.01, nodes_per_phase=5)
+    assert not resp.success
+    assert "target_apex_height must be > 0 m" in resp.message
+    assert len(resp.plan.z_d) == 0
+
+
 def test_execute_jump_goal_runs_with_feedback(client_node: Any, server_process: str) -> None:
     run_goal_to_completion(client_node, server_process)
 
