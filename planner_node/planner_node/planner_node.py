@@ -5,19 +5,38 @@ core planner; no physics or optimisation here).
 
 Threading: the /plan_jump callback runs in a ReentrantCallbackGroup on a
 MultiThreadedExecutor, so a solve (up to its time limit, seconds) never blocks
-the node's parameter services or anything else it serves. The core planner
-solves one problem at a time: a request that arrives while another is being
-solved is answered at once with ``success: false`` and a message starting
-with ``busy:`` (call again when the first one has been answered). The cache
-prefill (parameter ``prefill_cache``) runs in a background thread; the core
-takes its solve lock per solve, so a request waits at most for the prefill's
-current solve and is served between two of them.
+the node's parameter services or anything else it serves. Every request is
+answered: the service's queue is deep (ros/qos.py: plan_jump_qos), a request is
+validated first (a malformed one gets its own error, also during a solve), and
+the core planner solving one problem at a time, a valid request that arrives
+while another is being solved is answered at once with ``success: false`` and a
+message starting with ``busy:`` (call again when the first one has been
+answered). The cache prefill (parameter ``prefill_cache``) runs in a background
+thread; the core takes its solve lock per solve, so a request waits at most for
+the prefill's current solve and is served between two of them.
 
-Parameters (all declared with ranges; see params/planner_node.yaml):
+Start-up refuses (exit 1, naming file, key and reason) a robot.yaml or terrain
+file that does not load (not UTF-8, a value out of range...), a cache_dir that
+cannot be written, and a second planner on the same ROS domain.
+
+Signals: SIGINT and SIGTERM (once or repeatedly) stop the solve in progress at
+IPOPT's next iteration (its answer says "stopped") and the node, exit code 0
+(terrain_jump.ros.node.run_node).
+
+Time limits: a request's ``time_limit`` is bounded by ``max_time_limit_s``; it
+bounds IPOPT's solves, and an answer that took longer in all says what the rest
+was (building the NLP of a node count the first time, verification, the cache).
+
+Test-only: the environment variable TERRAIN_JUMP_TEST_HOLD_FILE (TEST_HOLD_ENV)
+makes a request that got past the busy check wait while the file it names
+exists, so tests can hold a request open deterministically. Never set it in use.
+
+Parameters (all declared with ranges; see params/planner_node.yaml and the
+ROS-free table terrain_jump.suite.parameters.PLANNER_PARAMETERS):
 ``params_dir``, ``default_terrain``, ``default_nodes_per_phase``,
-``default_time_limit_s``, ``cache_dir``, ``prefill_cache``. The three
-``default_*`` may be changed at run time (``ros2 param set``); the others are
-read-only.
+``default_time_limit_s``, ``max_time_limit_s``, ``cache_dir``, ``prefill_cache``.
+The ``default_*`` and ``max_time_limit_s`` may be changed at run time (``ros2
+param set``; refusals quote the current values); the others are read-only.
 
 The scaffolding every node shares (declaring the parameter table, refusing
 unknown keys of the params file, StartupError, ``main()``'s executor and exit

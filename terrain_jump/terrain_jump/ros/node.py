@@ -15,7 +15,11 @@ of :class:`ParameterSpec`; this module gives it
 * :func:`console`: an INFO line on stderr for when the context is already shut
   down (rclpy's SIGINT handler does that first) and /rosout logging fails;
 * :func:`run_node`: the console entry point's body (init, a
-  MultiThreadedExecutor, exit codes, clean shutdown).
+  MultiThreadedExecutor, exit codes, SIGINT / SIGTERM handled by the node itself,
+  clean shutdown).
+
+The tables themselves are ROS-free data (:mod:`terrain_jump.suite.parameters`), so
+``terrain-jump launch`` checks parameter overrides against them without rclpy.
 """
 
 from __future__ import annotations
