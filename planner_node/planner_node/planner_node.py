@@ -32,7 +32,7 @@ makes a request that got past the busy check wait while the file it names
 exists, so tests can hold a request open deterministically. Never set it in use.
 
 Parameters (all declared with ranges; see params/planner_node.yaml and the
-ROS-free table terrain_jump.suite.parameters.PLANNER_PARAMETERS):
+ROS-free table terrain_jump.ros.parameters.PLANNER_PARAMETERS):
 ``params_dir``, ``default_terrain``, ``default_nodes_per_phase``,
 ``default_time_limit_s``, ``max_time_limit_s``, ``cache_dir``, ``prefill_cache``.
 The ``default_*`` and ``max_time_limit_s`` may be changed at run time (``ros2
@@ -65,8 +65,9 @@ from terrain_jump.planning.outcome import PlanStatus
 from terrain_jump.planning.request import PlanRequest, RequestError, ResolvedRequest
 from terrain_jump.ros import conversions
 from terrain_jump.ros.node import StartupError, SuiteNode, run_node
+from terrain_jump.ros.parameters import PLANNER_PARAMETERS
 from terrain_jump.ros.qos import plan_jump_qos, qos_profile
-from terrain_jump.suite.parameters import PLANNER_PARAMETERS, ParameterSpec
+from terrain_jump.suite.parameters import ParameterSpec
 
 NODE_NAME = "planner_node"
 

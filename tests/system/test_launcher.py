@@ -527,7 +527,7 @@ def test_check_params_file_refuses_a_file_that_is_not_utf8(tmp_path: Path) -> No
 
 def test_the_planner_table_in_the_core_is_the_one_the_node_declares() -> None:
     from planner_node import planner_node
-    from terrain_jump.suite.parameters import NODE_PARAMETERS
+    from terrain_jump.ros.parameters import NODE_PARAMETERS
 
     assert planner_node.PlannerNode.PARAMETERS is NODE_PARAMETERS["planner_node"]
     assert [n.executable for n in get_profile("sim").nodes] == list(NODE_PARAMETERS)

@@ -113,8 +113,11 @@ def run(args: argparse.Namespace) -> int:
         return _error(str(exc))
     params_dir = default_params_dir()
     try:
+        from terrain_jump.ros.parameters import NODE_PARAMETERS  # ROS-free data
+
         nodes = launcher.resolve_nodes(
-            profile, env=env, params_dir=params_dir, params_override=override
+            profile, env=env, params_dir=params_dir, params_override=override,
+            parameter_tables=NODE_PARAMETERS,  # overrides checked as the nodes will
         )
     except launcher.LaunchError as exc:
         return _error(str(exc))

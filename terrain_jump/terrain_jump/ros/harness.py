@@ -159,8 +159,11 @@ def run_with_suite(
         override.write_text(params_override, encoding="utf-8")
     profile = get_profile("sim")
     try:
+        from terrain_jump.ros.parameters import NODE_PARAMETERS
+
         nodes = launcher.resolve_nodes(
-            profile, env=env, params_dir=default_params_dir(), params_override=override
+            profile, env=env, params_dir=default_params_dir(), params_override=override,
+            parameter_tables=NODE_PARAMETERS,
         )
         run_dir = launcher.make_run_dir(log_root, profile.name)
     except (launcher.LaunchError, OSError) as exc:

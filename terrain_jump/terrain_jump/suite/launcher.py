@@ -35,7 +35,7 @@ from typing import IO, Any
 import yaml
 
 from terrain_jump.errors import TerrainJumpError
-from terrain_jump.suite.parameters import NODE_PARAMETERS, ParameterSpec
+from terrain_jump.suite.parameters import ParameterSpec
 from terrain_jump.suite.profiles import NodeSpec, Profile
 
 #: How long nodes get to exit after SIGINT, then after SIGTERM [s].
@@ -207,11 +207,17 @@ def resolve_nodes(
     env: Mapping[str, str],
     params_dir: Path,
     params_override: Path | None = None,
+    parameter_tables: Mapping[str, Sequence[ParameterSpec]] | None = None,
 ) -> list[ResolvedNode]:
-    """Commands for every node of a profile; LaunchError before anything starts."""
+    """Commands for every node of a profile; LaunchError before anything starts.
+
+    ``parameter_tables`` (executable -> its parameter table, e.g.
+    :data:`terrain_jump.ros.parameters.NODE_PARAMETERS`) checks every value of the
+    params files as the node will (see :func:`check_params_file`).
+    """
     names = [n.name for n in profile.nodes]
-    tables = {n.name: NODE_PARAMETERS[n.executable] for n in profile.nodes
-              if n.executable in NODE_PARAMETERS}
+    known = parameter_tables or {}
+    tables = {n.name: known[n.executable] for n in profile.nodes if n.executable in known}
     if params_override is not None:
         check_params_file(params_override, names, tables)
     resolved = []
