@@ -81,8 +81,12 @@ class _Job:
 #: The table lives in the core (ROS-free), so `terrain-jump launch --params` checks
 #: overrides against it exactly as rclpy does here.
 PARAMETERS: tuple[ParameterSpec, ...] = PLANNER_PARAMETERS
-#: How long start-up looks for another /plan_jump server on the domain [s].
-DISCOVERY_WAIT_S = 1.0
+#: How long start-up looks for another /plan_jump server on the domain [s], counted
+#: from the node's creation (the parameter files load meanwhile).
+DISCOVERY_WAIT_S = 3.0
+#: Tries, and how long each waits [s], of asking a listed /plan_jump server to answer.
+PROBE_ATTEMPTS = 3
+PROBE_WAIT_S = 0.7
 #: How long stop() waits for the request being served to end [s] (its solve is
 #: stopped at IPOPT's next iteration; building a new NLP cannot be interrupted).
 STOP_WAIT_S = 0.8
@@ -106,6 +110,10 @@ class PlannerNode(SuiteNode):
         self._stopping = threading.Event()
         self._prefill_thread: threading.Thread | None = None
 
+        # Discovery of another planner runs in the background while the files load.
+        self._probe = self.create_client(PlanJump, topics.PLAN_JUMP_SERVICE,
+                                         qos_profile=plan_jump_qos())
+        self._probe_since = time.monotonic()
         self._service = self._make_planning_service()
         self._check_default_terrain()
         self._check_parameter_files()
@@ -213,18 +221,39 @@ class PlannerNode(SuiteNode):
 
     def _check_no_other_planner(self) -> None:
         """Refuse to start beside another /plan_jump server: two would share the requests."""
-        probe = self.create_client(PlanJump, topics.PLAN_JUMP_SERVICE)
+        probe = self._probe
         try:
-            found = probe.wait_for_service(timeout_sec=DISCOVERY_WAIT_S)
+            left_s = DISCOVERY_WAIT_S - (time.monotonic() - self._probe_since)
+            found = probe.wait_for_service(timeout_sec=max(left_s, 0.1))
+            # The graph can still list a planner that was killed a moment ago: only one
+            # that answers (an invalid request, refused at once) counts.
+            answered = found and self._probe_answers(probe)
         finally:
             self.destroy_client(probe)
-        if found:
+        if found and not answered:
+            self.get_logger().warning(
+                f"a {topics.PLAN_JUMP_SERVICE} server is listed on this domain but does not "
+                f"answer (a node that just died?); starting anyway"
+            )
+        if answered:
             domain = os.environ.get("ROS_DOMAIN_ID", "") or "0"
             raise StartupError(
                 f"another node already serves {topics.PLAN_JUMP_SERVICE} on "
                 f"ROS_DOMAIN_ID={domain} (`ros2 service info {topics.PLAN_JUMP_SERVICE}`); "
                 f"stop it, or start this one on another ROS_DOMAIN_ID"
             )
+
+    def _probe_answers(self, probe: Any) -> bool:
+        """Whether the server ``probe`` found answers a request (a few short tries)."""
+        import rclpy
+
+        for _ in range(PROBE_ATTEMPTS):
+            future = probe.call_async(PlanJump.Request(target_apex_height=-1.0))
+            rclpy.spin_until_future_complete(self, future, timeout_sec=PROBE_WAIT_S)
+            if future.done():
+                return True
+            probe.remove_pending_request(future)
+        return False
 
     def _check_default_terrain(self) -> None:
         terrain = str(self.get_parameter("default_terrain").value)

@@ -104,10 +104,23 @@ def test_the_node_refuses_to_start_on_an_unusable_file_or_cache(
 def test_a_second_planner_on_the_domain_is_refused(planners: Any) -> None:
     first = planners()
     first.wait_ready()
+    with PlanJumpClient(node_name="second_planner_probe") as client:
+        client.wait_for_service(20.0)  # the first one is on the graph
     second = planners()
     assert second.proc.wait(timeout=60) == 1, second.output()
     assert f"another node already serves {topics.PLAN_JUMP_SERVICE}" in second.output()
     assert first.proc.poll() is None  # the first one keeps serving
+
+
+def test_a_planner_killed_a_moment_ago_does_not_block_a_restart(planners: Any) -> None:
+    """The graph may still list a SIGKILLed planner; only one that answers counts."""
+    first = planners()
+    first.wait_ready()
+    first.proc.kill()
+    first.proc.wait(timeout=10)
+    second = planners()
+    second.wait_ready()
+    assert "another node already serves" not in second.output()
 
 
 # --- signals end work ----------------------------------------------------------------
