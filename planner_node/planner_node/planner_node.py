@@ -90,6 +90,8 @@ PROBE_WAIT_S = 0.7
 #: How long stop() waits for the request being served to end [s] (its solve is
 #: stopped at IPOPT's next iteration; building a new NLP cannot be interrupted).
 STOP_WAIT_S = 0.8
+#: How long stop() lets the answer of a request it stopped reach its client [s].
+STOP_LINGER_S = 0.2
 #: Test-only: while the file this names exists, a request that got past the busy
 #: check waits before solving (tests hold a solve open with it, no sleep races).
 TEST_HOLD_ENV = "TERRAIN_JUMP_TEST_HOLD_FILE"
@@ -411,8 +413,13 @@ class PlannerNode(SuiteNode):
         iteration; its answer ("stopped") is still sent, the context being up.
         """
         self._stopping.set()
+        was_serving = not self._idle.is_set()
         if not self._idle.wait(timeout=STOP_WAIT_S):
             self.log_info("stopping: the request in progress did not end in time")
+        elif was_serving:
+            # Its answer is sent after the callback returns; give DDS a moment to
+            # deliver it before the node (and its writer) is destroyed.
+            time.sleep(STOP_LINGER_S)
         if self._prefill_thread is not None and self._prefill_thread.is_alive():
             self._prefill_thread.join(timeout=STOP_WAIT_S)
 
