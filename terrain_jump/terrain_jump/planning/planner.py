@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -193,6 +194,7 @@ class SolveInput:
     # IPOPT's own wall-time limit applies to each solve (solvers are built per limit,
     # so it is the request's limit, not what remains of it).
     time_limit_s: float = DEFAULT_TIME_LIMIT_S
+    should_stop: Callable[[], bool] | None = None  # asked every IPOPT iteration
 
 
 @dataclass(frozen=True)
@@ -218,6 +220,7 @@ def solve_nlp(step: SolveInput) -> Solved:
         step.aim.nlp_target_m, guess=step.guess, max_iter=step.max_iter,
         time_limit_s=step.time_limit_s, limit_scale=step.aim.limit_scale,
         contact_scale=step.aim.contact_scale,
+        should_stop=step.should_stop,
     )
     build_time_s = time.perf_counter() - t0 - solution.solve_time_s
     if solution.success:
@@ -226,6 +229,9 @@ def solve_nlp(step: SolveInput) -> Solved:
     if status == "Maximum_WallTime_Exceeded":
         return Solved(solution, build_time_s, PlanStatus.TIME_LIMIT,
                       f"IPOPT hit the time limit of {step.time_limit_s:g} s ({status})")
+    if status == "User_Requested_Stop":
+        return Solved(solution, build_time_s, PlanStatus.SOLVER_FAILED,
+                      f"the solve was stopped: the planner is shutting down ({status})")
     if status == "Maximum_Iterations_Exceeded":
         why = f"IPOPT hit its iteration limit of {step.max_iter} ({status})"
     else:
@@ -706,6 +712,7 @@ def plan_jump(
     verify: bool = True,
     reachable: tuple[float, float] | None = None,
     target_offset_m: float = 0.0,
+    should_stop: Callable[[], bool] | None = None,
 ) -> PlanOutcome:
     """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
 
@@ -715,7 +722,8 @@ def plan_jump(
     see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve.
     ``reachable`` = (lowest, highest) hop heights of this terrain: a target outside
     is refused (OUT_OF_RANGE) before any solve. ``time_limit_s`` caps the wall-clock
-    time of IPOPT (all solves). Raises
+    time of IPOPT (all solves). ``should_stop`` is asked at every IPOPT iteration: True
+    ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down). Raises
     :class:`~terrain_jump.planning.request.RequestError` for a malformed argument.
     """
     start = time.perf_counter()
@@ -736,14 +744,15 @@ def plan_jump(
     verification: Verification | None = None
     landing: Landing | None = None
     while True:
-        solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s))
+        solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s,
+                                      should_stop))
         tally.add(solved)
         if (solved.failure is PlanStatus.SOLVER_FAILED and tally.corrections > 0
                 and tally.solve_time_s < time_limit_s):
             # A correcting re-solve (tighter limits, wider contact margins) that fails warm
             # from the last solution is tried once more from zeros.
             tally.corrections_from_zeros += 1
-            solved = solve_nlp(SolveInput(problem, aim, None, max_iter, time_limit_s))
+            solved = solve_nlp(SolveInput(problem, aim, None, max_iter, time_limit_s, should_stop))
             tally.add(solved)
         if solved.failure is not None:
             return tally.outcome(solved.failure, f"no plan for {what}: {solved.reason}",
