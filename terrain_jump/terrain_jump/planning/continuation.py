@@ -16,6 +16,7 @@ error and "reaches" heights the simulated robot does not.)
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable, Sequence
 from contextlib import nullcontext
@@ -24,14 +25,21 @@ from dataclasses import dataclass
 from terrain_jump.params import ModelParams
 from terrain_jump.planning import nlp
 from terrain_jump.planning.planner import PlanOutcome, plan_jump
-from terrain_jump.planning.solution_cache import SolutionCache
+from terrain_jump.planning.solution_cache import Guess, SolutionCache
 
 MIN_HOP_HEIGHT_M = 0.005  # below this a "jump" is a grazing contact, not a plan
 REACH_START_M = 0.03
 REACH_STEP_M = 0.01
 REACH_RESOLUTION_M = 0.001
 REACH_CEILING_M = 0.4
-REACH_MISSES = 2  # failed steps in a row that end the upward search
+GRID_LOWEST = -2  # the lowest continuation grid point, REACH_START_M - 2 steps (10 mm)
+# A continuation step converges in a few to ~60 iterations (with its corrections); a
+# solve that needs more has left the chain's family of optima, and its time would
+# depend on the machine's load: it counts as a failed step.
+STEP_MAX_ITER = 100
+# Iterations one request may spend, continuation steps included (from an empty cache
+# the highest rigid target takes about 200-300).
+REQUEST_ITERATION_BUDGET = 800
 # Objectives further apart than this (relative) are different strategy families.
 FAMILY_TOLERANCE = 0.01
 
@@ -168,6 +176,145 @@ def sweep(
     return entries
 
 
+@dataclass
+class Step:
+    """A verified solution to continue from: its target, IPOPT point and NLP-target offset."""
+
+    target_m: float
+    guess: Guess
+    target_offset_m: float
+    source: str
+
+
+@dataclass
+class ChainResult:
+    """The outcome of planning a target by continuation along the grid, and its cost."""
+
+    outcome: PlanOutcome | None  # None: no solve ran (the budget was already spent)
+    iterations: int  # all solves of the chain, the last one included
+    steps: int  # grid points solved on the way (cached ones not counted)
+    start: Step | None  # where the last solve started from
+    message: str = ""  # why the chain stopped short, when it did
+
+
+def grid_point(k: int) -> float:
+    """The k-th continuation grid point [m] (k = 0 is the cold-start anchor)."""
+    return round(REACH_START_M + k * REACH_STEP_M, 6)
+
+
+def grid_index(target_m: float, top_m: float | None = None) -> int:
+    """The grid point a target is planned from: the one next to it on the anchor's
+    side (so the last step goes outward, as the range search went), not below the
+    lowest grid point and not above ``top_m`` (the range's top)."""
+    x = (target_m - REACH_START_M) / REACH_STEP_M
+    k = math.floor(x + 1e-9) if x >= 0 else math.ceil(x - 1e-9)
+    k = max(GRID_LOWEST, k)
+    if top_m is not None:
+        while k > GRID_LOWEST and grid_point(k) > top_m + 1e-9:
+            k -= 1
+    return k
+
+
+def _step_from(outcome: PlanOutcome, target_m: float, source: str) -> Step:
+    s = outcome.solution
+    assert s is not None
+    return Step(target_m, (s.primal, s.lam_x, s.lam_g), outcome.target_offset_m, source)
+
+
+def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> Step | None:
+    if cache is None:
+        return None
+    hit = cache.nearest(target_m)
+    if hit is None or abs(hit.target_m - target_m) > 1e-7:
+        return None
+    return Step(hit.target_m, hit.guess, hit.target_offset_m,
+                f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm")
+
+
+def solve_step(
+    params: ModelParams,
+    target_m: float,
+    start: Step | None,
+    *,
+    nodes_per_phase: int,
+    time_limit_s: float,
+    max_iter: int = STEP_MAX_ITER,
+) -> PlanOutcome:
+    """One continuation step: ``target_m`` warm from ``start`` (or from zeros), with each
+    solve capped at ``max_iter`` iterations (a step that needs more is off the chain)."""
+    return plan_jump(
+        params, target_m, nodes_per_phase=nodes_per_phase,
+        guess=None if start is None else start.guess,
+        guess_id="" if start is None else start.source,
+        time_limit_s=time_limit_s, max_iter=max_iter,
+        target_offset_m=0.0 if start is None else start.target_offset_m,
+    )
+
+
+def plan_by_continuation(
+    params: ModelParams,
+    target_m: float,
+    *,
+    nodes_per_phase: int,
+    cache: SolutionCache | None,
+    use_cache: bool = True,
+    top_m: float | None = None,
+    iteration_budget: int = REQUEST_ITERATION_BUDGET,
+    time_limit_s: float = 5.0,
+    deadline: Callable[[], float] | None = None,
+) -> ChainResult:
+    """Plan ``target_m`` the way the reachable range was found: from a cold start at the
+    anchor (REACH_START_M), warm along the grid (REACH_STEP_M) to the grid point nearest
+    the target (:func:`grid_index`), then warm to the target. Grid solutions are taken
+    from ``cache`` when ``use_cache`` (else recomputed) and stored there.
+
+    Each solve is capped at STEP_MAX_ITER iterations and the chain at
+    ``iteration_budget`` (checked between steps); ``deadline`` () -> seconds left bounds
+    the wall clock as a guard, between steps too.
+    """
+    terrain = params.terrain.name
+    k_end = grid_index(target_m, top_m)
+    ks = list(range(0, k_end + 1)) if k_end >= 0 else list(range(0, k_end - 1, -1))
+    used, steps = 0, 0
+    previous: Step | None = None
+
+    def out_of_time() -> bool:
+        return deadline is not None and deadline() < 0.01
+
+    for k in ks:
+        g = grid_point(k)
+        cached = _cached_step(cache, g, terrain) if use_cache else None
+        if cached is not None:
+            previous = cached
+            continue
+        if used >= iteration_budget or out_of_time():
+            return ChainResult(None, used, steps, previous,
+                               f"the request's iteration budget or time limit spent "
+                               f"on the way, at {g * 1e3:.0f} mm")
+        # Each solve gets the whole request's limit (one IPOPT solver per limit; the
+        # deadline between steps is the guard): iterations, not seconds, decide.
+        outcome = solve_step(params, g, previous, nodes_per_phase=nodes_per_phase,
+                             time_limit_s=time_limit_s)
+        used += outcome.iterations
+        steps += 1
+        if not outcome.success or outcome.solution is None:
+            if previous is None:
+                return ChainResult(outcome, used, steps, None,
+                                   f"no plan at the anchor {g * 1e3:.0f} mm")
+            break  # continue to the target from the last grid point that planned
+        s = outcome.solution
+        if cache is not None:
+            cache.store(g, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.target_offset_m)
+        previous = _step_from(outcome, g, f"continuation:{terrain}:{g * 1e3:.1f}mm")
+    if used >= iteration_budget or out_of_time():
+        return ChainResult(None, used, steps, previous,
+                           "the request's iteration budget or time limit spent")
+    outcome = solve_step(params, target_m, previous, nodes_per_phase=nodes_per_phase,
+                         time_limit_s=time_limit_s)
+    used += outcome.iterations
+    return ChainResult(outcome, used, steps, previous)
+
+
 def find_reachable_range(
     params: ModelParams,
     *,
@@ -180,58 +327,78 @@ def find_reachable_range(
 ) -> tuple[float, float] | None:
     """(lowest, highest) hop height with a verified plan, to REACH_RESOLUTION_M.
 
-    None when even the first step (REACH_START_M) has no plan, or when stopped.
-    The result is stored in ``cache`` if given. ``solve_lock`` is held around
-    each solve (so other users of the same solvers get turns in between).
+    Found the way :func:`plan_by_continuation` plans (and so the service): a cold
+    start at REACH_START_M, warm steps of REACH_STEP_M up (and down to the lowest
+    grid point) while each converges within STEP_MAX_ITER iterations per solve, then
+    bisection above the highest grid point that plans, each candidate warm from that
+    grid point. No cold start above the anchor: a target that only a long cold solve
+    reaches (hundreds of iterations, a time that depends on the machine's load) is
+    not advertised.
+
+    None when even the anchor has no plan, or when stopped. The result is stored in
+    ``cache`` if given. ``solve_lock`` is held around each solve (so other users of
+    the same solvers get turns in between).
     """
-    def attempt(target: float, neighbour: PlanOutcome | None) -> PlanOutcome:
+    def attempt(target: float, start: Step | None) -> PlanOutcome:
         with solve_lock or nullcontext():
-            outcome = plan_from_neighbour(params, target, neighbour,
-                                          nodes_per_phase=nodes_per_phase,
-                                          time_limit_s=time_limit_s)
+            outcome = solve_step(params, target, start, nodes_per_phase=nodes_per_phase,
+                                 time_limit_s=time_limit_s)
         if progress is not None:
-            progress(f"reachability {params.terrain.name}: {target * 1e3:.1f} mm "
-                     f"{'ok' if outcome.success else 'no plan'}")
-        if outcome.success and cache is not None and outcome.solution is not None:
-            s = outcome.solution
+            progress(f"reachability {params.terrain.name} (N={nodes_per_phase}): "
+                     f"{target * 1e3:.1f} mm "
+                     f"{'ok' if outcome.success else 'no plan'} ({outcome.iterations} it)")
+        return outcome
+
+    def keep(target: float, outcome: PlanOutcome) -> Step:
+        s = outcome.solution
+        assert s is not None
+        if cache is not None:
             cache.store(target, (s.primal, s.lam_x, s.lam_g), s.objective,
                         outcome.target_offset_m)
-        return outcome
+        return _step_from(outcome, target, f"continuation:{target * 1e3:.1f}mm")
+
+    def stopped() -> bool:
+        return should_stop is not None and should_stop()
 
     first = attempt(REACH_START_M, None)
     if not first.success:
         return None
-    best_ok, best = REACH_START_M, first
-    failed_at: float | None = None  # the first failure above the highest success
-    misses = 0
-    target = REACH_START_M
-    while target < REACH_CEILING_M:
-        if should_stop is not None and should_stop():
+    anchor = keep(REACH_START_M, first)
+    top, failed_at = anchor, None
+    k = 0
+    while grid_point(k + 1) <= REACH_CEILING_M:
+        if stopped():
             return None
-        target = round(target + REACH_STEP_M, 6)
-        outcome = attempt(target, best)
-        if outcome.success:
-            best_ok, best, failed_at, misses = target, outcome, None, 0
-            continue
-        # One failed step is not the end of the range (a solve can fail where a
-        # higher target converges): stop after REACH_MISSES failures in a row.
-        failed_at = target if failed_at is None else failed_at
-        misses += 1
-        if misses >= REACH_MISSES:
+        k += 1
+        outcome = attempt(grid_point(k), top)
+        if not outcome.success:
+            failed_at = grid_point(k)
             break
+        top = keep(grid_point(k), outcome)
+    high = top.target_m
     if failed_at is not None:
-        lo, hi = best_ok, failed_at
+        lo, hi = top.target_m, failed_at
         while hi - lo > REACH_RESOLUTION_M:
-            if should_stop is not None and should_stop():
+            if stopped():
                 return None
             mid = round(0.5 * (lo + hi), 6)
-            outcome = attempt(mid, best)
-            if outcome.success:
-                lo, best = mid, outcome
+            if attempt(mid, top).success:
+                lo = mid
             else:
                 hi = mid
-        best_ok = lo
-    low = MIN_HOP_HEIGHT_M
+        high = lo
+    # Downward: the grid points below the anchor, then the lowest hop.
+    low, bottom = REACH_START_M, anchor
+    for k in range(-1, GRID_LOWEST - 1, -1):
+        if stopped():
+            return None
+        outcome = attempt(grid_point(k), bottom)
+        if not outcome.success:
+            break
+        bottom = keep(grid_point(k), outcome)
+        low = grid_point(k)
+    if bottom.target_m == grid_point(GRID_LOWEST) and attempt(MIN_HOP_HEIGHT_M, bottom).success:
+        low = MIN_HOP_HEIGHT_M
     if cache is not None:
-        cache.store_reachable(low, best_ok)
-    return low, best_ok
+        cache.store_reachable(low, high)
+    return low, high

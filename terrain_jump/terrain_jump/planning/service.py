@@ -9,9 +9,11 @@ shared between threads).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,8 +38,16 @@ __all__ = ["PlanRequest", "PlanResponse", "PlanningService"]
 
 PREFILL_STEP_M = 0.005
 # Failures after which the target itself may be the cause (not the clock): a failed
-# warm start is retried from zeros, and the message names the unknown reachable range.
+# direct attempt is followed by continuation along the range search's grid, and the
+# message names the unknown reachable range.
 _MAYBE_UNREACHABLE = frozenset({PlanStatus.SOLVER_FAILED, PlanStatus.VERIFICATION_FAILED})
+# The direct attempt (from the nearest cached solution, or from zeros) gets as many
+# iterations per solve as a continuation step (the same IPOPT solver: one is built per
+# iteration and time limit): a cold start inside the paper's range needs 10-60; one
+# that needs more is left for continuation, whose steps converge in a few.
+DIRECT_MAX_ITER = continuation.STEP_MAX_ITER
+# Verified plans kept in memory per service, served again for an identical request.
+_PLAN_MEMORY = 256
 
 
 @dataclass
@@ -48,6 +58,7 @@ class PlanResponse:
     message: str
     plan: Plan | None = None
     total_time_s: float = 0.0
+    iterations: int = 0  # IPOPT iterations of every solve the request ran (0: none ran)
 
     @property
     def success(self) -> bool:
@@ -87,6 +98,7 @@ class PlanningService:
         self.default_time_limit_s = default_time_limit_s
         self._params: dict[str, ModelParams] = {}
         self._caches: dict[tuple[str, int], SolutionCache] = {}
+        self._plans: dict[tuple[str, int, float], Plan] = {}  # verified, for exact hits
         self._solve_lock = threading.Lock()  # one IPOPT solve at a time
         self._tables_lock = threading.Lock()  # guards _params and _caches
 
@@ -144,6 +156,22 @@ class PlanningService:
             progress=progress, should_stop=should_stop, solve_lock=self._solve_lock,
         )
 
+    def known_range(
+        self, terrain: str, nodes: int
+    ) -> tuple[tuple[float, float] | None, int | None]:
+        """The reachable range that applies to ``nodes`` and the node count it was found
+        for: its own if cached, else that of the default node count (the NLP's
+        discretisation moves the range little; a request above it is refused with a
+        word that it is another node count's), else (None, None)."""
+        own = self.cache_for(terrain, nodes).load_reachable()
+        if own is not None:
+            return own, nodes
+        if nodes != self.default_nodes:
+            other = self.cache_for(terrain, self.default_nodes).load_reachable()
+            if other is not None:
+                return other, self.default_nodes
+        return None, None
+
     # --- planning -------------------------------------------------------
 
     def plan(self, request: PlanRequest) -> PlanResponse:
@@ -171,26 +199,69 @@ class PlanningService:
         )
 
     def _plan(self, request: PlanRequest) -> PlanResponse:
+        start = time.perf_counter()
         job = self.resolve(request)
-        target, terrain = job.target_apex_height_m, job.terrain
+        target, terrain, nodes = job.target_apex_height_m, job.terrain, job.nodes_per_phase
         params = self.params_for(terrain)
-        cache = self.cache_for(terrain, job.nodes_per_phase)
-        reachable = cache.load_reachable()
+        cache = self.cache_for(terrain, nodes)
+        reachable, known_at = self.known_range(terrain, nodes)
         refusal = out_of_range(params, target, reachable)
         if refusal is not None:  # refused at once: no waiting for the solve lock
+            if known_at != nodes:
+                refusal += (f"; that is the range at {known_at} nodes per phase, the one at "
+                            f"{nodes} is not known yet: {_reach_hint(terrain, nodes)} finds it")
             return PlanResponse(PlanStatus.OUT_OF_RANGE, refusal)
-        neighbour = None if job.cold_start else _cached_neighbour(cache, job)
+        key = (terrain, nodes, target)
+        if not job.cold_start:
+            with self._tables_lock:
+                known = self._plans.get(key)
+            if known is not None:
+                return _served(known)
+        # Continuation never steps above the range's top (grid points there fail).
+        top = reachable[1] if known_at == nodes and reachable is not None else None
+
+        def seconds_left() -> float:
+            return job.time_limit_s - (time.perf_counter() - start)
+
         with self._solve_lock:
-            outcome = _run(params, job, neighbour)
-            if neighbour is not None and outcome.status in _MAYBE_UNREACHABLE:
-                outcome = _run(params, job, None)  # the cached neighbour led nowhere
+            neighbour = None if job.cold_start else _cached_neighbour(cache, job)
+            outcome = _run(params, job, neighbour, max_iter=DIRECT_MAX_ITER)
+            iterations = outcome.iterations
+            via = ""
+            if outcome.status in _MAYBE_UNREACHABLE and seconds_left() > 0.01:
+                chain = continuation.plan_by_continuation(
+                    params, target, nodes_per_phase=nodes, cache=cache,
+                    use_cache=not job.cold_start, top_m=top,
+                    iteration_budget=continuation.REQUEST_ITERATION_BUDGET - iterations,
+                    time_limit_s=job.time_limit_s, deadline=seconds_left)
+                iterations += chain.iterations
+                if chain.outcome is not None:
+                    outcome = chain.outcome
+                    via = (f"; by continuation from {chain.start.target_m * 1e3:.0f} mm"
+                           if chain.start is not None else "")
+                    via += f" ({chain.steps} grid steps solved, {iterations} iterations in all)"
+                else:
+                    via = f"; continuation stopped: {chain.message}"
         _store(cache, target, outcome)
-        message = outcome.message
-        if reachable is None and outcome.status in _MAYBE_UNREACHABLE:
-            message += (f" (the reachable range on {terrain} is not known yet: "
-                        f"`terrain-jump reach --terrain {terrain}` finds it, as does the "
-                        f"planner node at start-up)")
-        return PlanResponse(outcome.status, message, outcome.plan)
+        message = outcome.message + via
+        if outcome.success and outcome.plan is not None:
+            with self._tables_lock:
+                self._remember(key, outcome.plan)
+        if known_at != nodes and outcome.status in _MAYBE_UNREACHABLE:
+            what = ("" if reachable is None else
+                    f"; at {known_at} nodes per phase it is {reachable[0] * 1e3:.1f} to "
+                    f"{reachable[1] * 1e3:.1f} mm")
+            also = ", as does the planner node at start-up" if nodes == self.default_nodes else ""
+            message += (f" (the reachable range on {terrain} at {nodes} nodes per phase is "
+                        f"not known yet{what}: {_reach_hint(terrain, nodes)} finds it{also})")
+        return PlanResponse(outcome.status, message, outcome.plan, iterations=iterations)
+
+    def _remember(self, key: tuple[str, int, float], plan: Plan) -> None:
+        """Keep a verified plan for an identical later request (oldest dropped first)."""
+        self._plans.pop(key, None)
+        self._plans[key] = plan
+        while len(self._plans) > _PLAN_MEMORY:
+            self._plans.pop(next(iter(self._plans)))
 
     # --- background work ------------------------------------------------
 
@@ -239,6 +310,9 @@ class PlanningService:
                         target_offset_m=0.0 if hit is None else hit.target_offset_m,
                     )
                 _store(cache, target, outcome)
+                if outcome.success and outcome.plan is not None:
+                    with self._tables_lock:
+                        self._remember((terrain, self.default_nodes, target), outcome.plan)
                 if progress is not None:
                     progress(f"cache {terrain} {target * 1e3:.1f} mm: "
                              f"{'ok' if outcome.success else outcome.message}")
@@ -253,15 +327,35 @@ def _cached_neighbour(cache: SolutionCache, job: ResolvedRequest) -> Neighbour |
                      hit.target_offset_m)
 
 
-def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None) -> PlanOutcome:
+def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None, *,
+         max_iter: int) -> PlanOutcome:
     """The planning pipeline for a resolved request, from ``neighbour`` or from zeros."""
     return plan_jump(
         params, job.target_apex_height_m, nodes_per_phase=job.nodes_per_phase,
         guess=None if neighbour is None else neighbour.guess,
         guess_id="" if neighbour is None else neighbour.source,
-        time_limit_s=job.time_limit_s,
+        time_limit_s=job.time_limit_s, max_iter=max_iter,
         target_offset_m=0.0 if neighbour is None else neighbour.target_offset_m,
     )
+
+
+def _reach_hint(terrain: str, nodes: int) -> str:
+    """The command that finds the reachable range of a terrain at a node count."""
+    return f"`terrain-jump reach --terrain {terrain} --nodes {nodes}`"
+
+
+def _served(plan: Plan) -> PlanResponse:
+    """An identical earlier request's verified plan, served again without a solve (a
+    new id and stamp: it is a new answer; iterations and solve time 0)."""
+    served = dataclasses.replace(
+        plan, id=f"{plan.id.rsplit('-', 1)[0]}-{uuid.uuid4().hex[:8]}", iterations=0,
+        solve_time_s=0.0, stamp_unix_s=time.time(),
+        warm_start_from=f"cache:plan:{plan.id}")
+    return PlanResponse(
+        PlanStatus.PLANNED,
+        f"served from the cache: the verified plan for {plan.target_apex_height_m * 1e3:.1f} "
+        f"mm on {plan.terrain} (predicted {plan.predicted_apex_height_m * 1e3:.2f} mm), no "
+        f"solve", served)
 
 
 def _store(cache: SolutionCache, target_m: float, outcome: PlanOutcome) -> None:
