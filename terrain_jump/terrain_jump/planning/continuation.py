@@ -203,11 +203,13 @@ def grid_point(k: int) -> float:
 
 
 def grid_index(target_m: float, top_m: float | None = None) -> int:
-    """The grid point a target is planned from: the one next to it on the anchor's
-    side (so the last step goes outward, as the range search went), not below the
-    lowest grid point and not above ``top_m`` (the range's top)."""
+    """The grid point a target is planned from: the next one beyond it, away from the
+    anchor (its family of optima extends back toward the anchor, where the one on the
+    anchor's side may have ended: on poppy seeds the 100 mm family ends at 100 mm, the
+    110 mm one reaches down to it), not below the lowest grid point and not above
+    ``top_m`` (the range's top)."""
     x = (target_m - REACH_START_M) / REACH_STEP_M
-    k = math.floor(x + 1e-9) if x >= 0 else math.ceil(x - 1e-9)
+    k = math.ceil(x - 1e-9) if x >= 0 else math.floor(x + 1e-9)
     k = max(GRID_LOWEST, k)
     if top_m is not None:
         while k > GRID_LOWEST and grid_point(k) > top_m + 1e-9:
@@ -234,21 +236,36 @@ def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> 
 def solve_step(
     params: ModelParams,
     target_m: float,
-    start: Step | None,
+    starts: Sequence[Step],
     *,
     nodes_per_phase: int,
     time_limit_s: float,
     max_iter: int = STEP_MAX_ITER,
 ) -> PlanOutcome:
-    """One continuation step: ``target_m`` warm from ``start`` (or from zeros), with each
-    solve capped at ``max_iter`` iterations (a step that needs more is off the chain)."""
-    return plan_jump(
-        params, target_m, nodes_per_phase=nodes_per_phase,
-        guess=None if start is None else start.guess,
-        guess_id="" if start is None else start.source,
-        time_limit_s=time_limit_s, max_iter=max_iter,
-        target_offset_m=0.0 if start is None else start.target_offset_m,
-    )
+    """One continuation step: ``target_m`` warm from each of ``starts`` in turn, then
+    from zeros (as the anchor always is), each solve capped at ``max_iter`` iterations
+    (a step that needs more is off the chain). The first success is returned, else the
+    first failure; ``iterations`` counts every attempt."""
+    failures: list[PlanOutcome] = []
+    for start in [*starts, None]:
+        outcome = plan_jump(
+            params, target_m, nodes_per_phase=nodes_per_phase,
+            guess=None if start is None else start.guess,
+            guess_id="" if start is None else start.source,
+            time_limit_s=time_limit_s, max_iter=max_iter,
+            target_offset_m=0.0 if start is None else start.target_offset_m,
+        )
+        spent = sum(f.iterations for f in failures)
+        if outcome.success:
+            return _with_iterations(outcome, outcome.iterations + spent)
+        failures.append(outcome)
+    return _with_iterations(failures[0], sum(f.iterations for f in failures))
+
+
+def _with_iterations(outcome: PlanOutcome, iterations: int) -> PlanOutcome:
+    """``outcome`` with the iterations of all attempts of its step."""
+    outcome.iterations = iterations
+    return outcome
 
 
 def plan_by_continuation(
@@ -264,8 +281,9 @@ def plan_by_continuation(
     deadline: Callable[[], float] | None = None,
 ) -> ChainResult:
     """Plan ``target_m`` the way the reachable range was found: from a cold start at the
-    anchor (REACH_START_M), warm along the grid (REACH_STEP_M) to the grid point nearest
-    the target (:func:`grid_index`), then warm to the target. Grid solutions are taken
+    anchor (REACH_START_M), warm along the grid (REACH_STEP_M) to the grid point just
+    beyond the target (:func:`grid_index`), then to the target warm from that grid
+    point, or from the one before it, or cold (:func:`solve_step`). Grid solutions are taken
     from ``cache`` when ``use_cache`` (else recomputed) and stored there.
 
     Each solve is capped at STEP_MAX_ITER iterations and the chain at
@@ -277,6 +295,7 @@ def plan_by_continuation(
     ks = list(range(0, k_end + 1)) if k_end >= 0 else list(range(0, k_end - 1, -1))
     used, steps = 0, 0
     previous: Step | None = None
+    inner: Step | None = None  # the grid point before ``previous``
 
     def out_of_time() -> bool:
         return deadline is not None and deadline() < 0.01
@@ -285,7 +304,7 @@ def plan_by_continuation(
         g = grid_point(k)
         cached = _cached_step(cache, g, terrain) if use_cache else None
         if cached is not None:
-            previous = cached
+            inner, previous = previous, cached
             continue
         if used >= iteration_budget or out_of_time():
             return ChainResult(None, used, steps, previous,
@@ -293,8 +312,8 @@ def plan_by_continuation(
                                f"on the way, at {g * 1e3:.0f} mm")
         # Each solve gets the whole request's limit (one IPOPT solver per limit; the
         # deadline between steps is the guard): iterations, not seconds, decide.
-        outcome = solve_step(params, g, previous, nodes_per_phase=nodes_per_phase,
-                             time_limit_s=time_limit_s)
+        outcome = solve_step(params, g, [] if previous is None else [previous],
+                             nodes_per_phase=nodes_per_phase, time_limit_s=time_limit_s)
         used += outcome.iterations
         steps += 1
         if not outcome.success or outcome.solution is None:
@@ -305,11 +324,13 @@ def plan_by_continuation(
         s = outcome.solution
         if cache is not None:
             cache.store(g, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.target_offset_m)
-        previous = _step_from(outcome, g, f"continuation:{terrain}:{g * 1e3:.1f}mm")
+        inner, previous = previous, _step_from(outcome, g,
+                                               f"continuation:{terrain}:{g * 1e3:.1f}mm")
     if used >= iteration_budget or out_of_time():
         return ChainResult(None, used, steps, previous,
                            "the request's iteration budget or time limit spent")
-    outcome = solve_step(params, target_m, previous, nodes_per_phase=nodes_per_phase,
+    starts = [st for st in (previous, inner) if st is not None]
+    outcome = solve_step(params, target_m, starts, nodes_per_phase=nodes_per_phase,
                          time_limit_s=time_limit_s)
     used += outcome.iterations
     return ChainResult(outcome, used, steps, previous)
@@ -341,8 +362,8 @@ def find_reachable_range(
     """
     def attempt(target: float, start: Step | None) -> PlanOutcome:
         with solve_lock or nullcontext():
-            outcome = solve_step(params, target, start, nodes_per_phase=nodes_per_phase,
-                                 time_limit_s=time_limit_s)
+            outcome = solve_step(params, target, [] if start is None else [start],
+                                 nodes_per_phase=nodes_per_phase, time_limit_s=time_limit_s)
         if progress is not None:
             progress(f"reachability {params.terrain.name} (N={nodes_per_phase}): "
                      f"{target * 1e3:.1f} mm "

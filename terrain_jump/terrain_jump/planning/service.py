@@ -235,13 +235,14 @@ class PlanningService:
                     iteration_budget=continuation.REQUEST_ITERATION_BUDGET - iterations,
                     time_limit_s=job.time_limit_s, deadline=seconds_left)
                 iterations += chain.iterations
-                if chain.outcome is not None:
+                if chain.outcome is not None and chain.outcome.success:
                     outcome = chain.outcome
-                    via = (f"; by continuation from {chain.start.target_m * 1e3:.0f} mm"
-                           if chain.start is not None else "")
-                    via += f" ({chain.steps} grid steps solved, {iterations} iterations in all)"
-                else:
-                    via = f"; continuation stopped: {chain.message}"
+                    via = (f"; by continuation along the reach grid ({chain.steps} grid "
+                           f"steps solved, {iterations} iterations in all)")
+                else:  # the direct attempt's answer is about the target itself: kept
+                    why = chain.message or (
+                        "" if chain.outcome is None else chain.outcome.message)
+                    via = f"; continuation did not reach it either: {why}"
         _store(cache, target, outcome)
         message = outcome.message + via
         if outcome.success and outcome.plan is not None:

@@ -264,8 +264,11 @@ def test_every_kind_of_response_has_its_status(service):
         (PlanRequest(0.3), PlanStatus.OUT_OF_RANGE, "outside the reachable range on rigid"),
         (PlanRequest(0.06, "poppy_seeds", time_limit_s=1e-3), PlanStatus.TIME_LIMIT,
          "no plan for 60.0 mm on poppy_seeds: IPOPT hit the time limit of 0.001 s"),
-        (PlanRequest(0.5, "rigid", 5), PlanStatus.SOLVER_FAILED,
-         "no plan for 500.0 mm on rigid: IPOPT did not converge"),
+        # Above the range known at 31 nodes: refused at 5 too, saying whose range it is.
+        (PlanRequest(0.5, "rigid", 5), PlanStatus.OUT_OF_RANGE,
+         "that is the range at 31 nodes per phase, the one at 5 is not known yet"),
+        (PlanRequest(0.5, "poppy_seeds", 5), PlanStatus.SOLVER_FAILED,
+         "no plan for 500.0 mm on poppy_seeds: IPOPT did not converge"),
         (PlanRequest(0.06, "rigid", 5), PlanStatus.VERIFICATION_FAILED,
          "the plan for 60.0 mm on rigid reaches"),
         (PlanRequest(0.05, "broken"), PlanStatus.INTERNAL_ERROR, "broken.yaml"),
