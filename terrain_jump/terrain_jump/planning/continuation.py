@@ -37,9 +37,12 @@ GRID_LOWEST = -2  # the lowest continuation grid point, REACH_START_M - 2 steps 
 # solve that needs more has left the chain's family of optima, and its time would
 # depend on the machine's load: it counts as a failed step.
 STEP_MAX_ITER = 100
-# Iterations one request may spend, continuation steps included (from an empty cache
-# the highest rigid target takes about 200-300).
-REQUEST_ITERATION_BUDGET = 800
+# Iterations one request may spend, continuation steps included. The range search
+# stops climbing where the chain from the anchor would cost more than the budget less
+# a final step's reserve, so that every target in the range plans from an empty cache
+# within it (the highest rigid target: about 230 iterations).
+REQUEST_ITERATION_BUDGET = 300
+FINAL_STEP_RESERVE = 60
 # Objectives further apart than this (relative) are different strategy families.
 FAMILY_TOLERANCE = 0.01
 
@@ -195,6 +198,7 @@ class ChainResult:
     steps: int  # grid points solved on the way (cached ones not counted)
     start: Step | None  # where the last solve started from
     message: str = ""  # why the chain stopped short, when it did
+    final_iterations: int = 0  # of the last step, to the target itself
 
 
 def grid_point(k: int) -> float:
@@ -241,6 +245,7 @@ def solve_step(
     nodes_per_phase: int,
     time_limit_s: float,
     max_iter: int = STEP_MAX_ITER,
+    verify: bool = True,
 ) -> PlanOutcome:
     """One continuation step: ``target_m`` warm from each of ``starts`` in turn, then
     from zeros (as the anchor always is), each solve capped at ``max_iter`` iterations
@@ -252,7 +257,7 @@ def solve_step(
             params, target_m, nodes_per_phase=nodes_per_phase,
             guess=None if start is None else start.guess,
             guess_id="" if start is None else start.source,
-            time_limit_s=time_limit_s, max_iter=max_iter,
+            time_limit_s=time_limit_s, max_iter=max_iter, verify=verify,
             target_offset_m=0.0 if start is None else start.target_offset_m,
         )
         spent = sum(f.iterations for f in failures)
@@ -312,8 +317,11 @@ def plan_by_continuation(
                                f"on the way, at {g * 1e3:.0f} mm")
         # Each solve gets the whole request's limit (one IPOPT solver per limit; the
         # deadline between steps is the guard): iterations, not seconds, decide.
+        # A grid point is only a stepping stone: unverified (the NLP's own solution, its
+        # target offset 0), which saves the simulations; the target itself is verified.
         outcome = solve_step(params, g, [] if previous is None else [previous],
-                             nodes_per_phase=nodes_per_phase, time_limit_s=time_limit_s)
+                             nodes_per_phase=nodes_per_phase, time_limit_s=time_limit_s,
+                             verify=False)
         used += outcome.iterations
         steps += 1
         if not outcome.success or outcome.solution is None:
@@ -321,9 +329,9 @@ def plan_by_continuation(
                 return ChainResult(outcome, used, steps, None,
                                    f"no plan at the anchor {g * 1e3:.0f} mm")
             break  # continue to the target from the last grid point that planned
-        s = outcome.solution
-        if cache is not None:
-            cache.store(g, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.target_offset_m)
+        if cache is not None:  # a warm start for later requests (its offset: 0)
+            s = outcome.solution
+            cache.store(g, (s.primal, s.lam_x, s.lam_g), s.objective, 0.0)
         inner, previous = previous, _step_from(outcome, g,
                                                f"continuation:{terrain}:{g * 1e3:.1f}mm")
     if used >= iteration_budget or out_of_time():
@@ -333,7 +341,7 @@ def plan_by_continuation(
     outcome = solve_step(params, target_m, starts, nodes_per_phase=nodes_per_phase,
                          time_limit_s=time_limit_s)
     used += outcome.iterations
-    return ChainResult(outcome, used, steps, previous)
+    return ChainResult(outcome, used, steps, previous, final_iterations=outcome.iterations)
 
 
 def find_reachable_range(
@@ -348,78 +356,104 @@ def find_reachable_range(
 ) -> tuple[float, float] | None:
     """(lowest, highest) hop height with a verified plan, to REACH_RESOLUTION_M.
 
-    Found the way :func:`plan_by_continuation` plans (and so the service): a cold
-    start at REACH_START_M, warm steps of REACH_STEP_M up (and down to the lowest
-    grid point) while each converges within STEP_MAX_ITER iterations per solve, then
-    bisection above the highest grid point that plans, each candidate warm from that
-    grid point. No cold start above the anchor: a target that only a long cold solve
-    reaches (hundreds of iterations, a time that depends on the machine's load) is
-    not advertised.
+    Found by planning each probe exactly as the service plans a request from an empty
+    cache (:func:`plan_by_continuation`): upward over the grid points while each plans
+    and the chain from the anchor to it costs at most REQUEST_ITERATION_BUDGET less
+    FINAL_STEP_RESERVE iterations, then bisection above the highest grid point that
+    plans (within the whole budget), then the grid points below the anchor and the
+    lowest hop. A target that only hundreds of iterations reach (a time that depends
+    on the machine's load) is not advertised.
 
     None when even the anchor has no plan, or when stopped. The result is stored in
-    ``cache`` if given. ``solve_lock`` is held around each solve (so other users of
-    the same solvers get turns in between).
+    ``cache`` if given, with the grid's stepping stones. ``solve_lock`` is held around
+    each probe (so other users of the same solvers get turns in between).
     """
-    def attempt(target: float, start: Step | None) -> PlanOutcome:
+    from tempfile import TemporaryDirectory
+
+    with TemporaryDirectory() as scratch:
+        # The grid's stepping stones are needed even without a cache to keep them in.
+        store = cache if cache is not None else SolutionCache(
+            scratch, params, nodes_per_phase, structure=nlp.get_nlp(
+                params, nodes_per_phase).structure)
+        return _find_range(params, nodes_per_phase, store, cache is not None, progress,
+                           should_stop, time_limit_s, solve_lock)
+
+
+def _find_range(
+    params: ModelParams,
+    nodes_per_phase: int,
+    cache: SolutionCache,
+    keep_range: bool,
+    progress: Progress | None,
+    should_stop: Callable[[], bool] | None,
+    time_limit_s: float,
+    solve_lock: threading.Lock | None,
+) -> tuple[float, float] | None:
+    grid_cost = 0  # iterations of the grid steps solved so far
+
+    def probe(target: float, top_m: float | None = None) -> tuple[bool, int, int]:
+        """Whether ``target`` plans as a request would, the iterations of the grid steps
+        this probe solved and of its final step."""
+        nonlocal grid_cost
         with solve_lock or nullcontext():
-            outcome = solve_step(params, target, [] if start is None else [start],
-                                 nodes_per_phase=nodes_per_phase, time_limit_s=time_limit_s)
+            chain = plan_by_continuation(
+                params, target, nodes_per_phase=nodes_per_phase, cache=cache, top_m=top_m,
+                iteration_budget=10 * REQUEST_ITERATION_BUDGET, time_limit_s=time_limit_s)
+        stepping = chain.iterations - chain.final_iterations
+        # The probe's own solution is not stored: the next probes must see the cache a
+        # request from an empty cache would build (the grid's stepping stones alone).
+        ok = chain.outcome is not None and chain.outcome.success
         if progress is not None:
             progress(f"reachability {params.terrain.name} (N={nodes_per_phase}): "
-                     f"{target * 1e3:.1f} mm "
-                     f"{'ok' if outcome.success else 'no plan'} ({outcome.iterations} it)")
-        return outcome
-
-    def keep(target: float, outcome: PlanOutcome) -> Step:
-        s = outcome.solution
-        assert s is not None
-        if cache is not None:
-            cache.store(target, (s.primal, s.lam_x, s.lam_g), s.objective,
-                        outcome.target_offset_m)
-        return _step_from(outcome, target, f"continuation:{target * 1e3:.1f}mm")
+                     f"{target * 1e3:.1f} mm {'ok' if ok else 'no plan'} "
+                     f"({chain.iterations} it)")
+        return ok, stepping, chain.final_iterations
 
     def stopped() -> bool:
         return should_stop is not None and should_stop()
 
-    first = attempt(REACH_START_M, None)
-    if not first.success:
+    ok, stepping, final = probe(REACH_START_M)
+    if not ok:
         return None
-    anchor = keep(REACH_START_M, first)
-    top, failed_at = anchor, None
-    k = 0
-    while grid_point(k + 1) <= REACH_CEILING_M:
+    # The iterations a request from an empty cache spends on the grid up to ``top_k``.
+    cost_to_top = stepping
+    top_k, failed_at = 0, None
+    while grid_point(top_k + 1) <= REACH_CEILING_M:
         if stopped():
             return None
-        k += 1
-        outcome = attempt(grid_point(k), top)
-        if not outcome.success:
-            failed_at = grid_point(k)
+        ok, stepping, final = probe(grid_point(top_k + 1))
+        if not ok or cost_to_top + stepping + final > (
+                REQUEST_ITERATION_BUDGET - FINAL_STEP_RESERVE):
+            failed_at = grid_point(top_k + 1)
             break
-        top = keep(grid_point(k), outcome)
-    high = top.target_m
+        cost_to_top += stepping
+        top_k += 1
+    high = grid_point(top_k)
     if failed_at is not None:
-        lo, hi = top.target_m, failed_at
+        lo, hi = high, failed_at
         while hi - lo > REACH_RESOLUTION_M:
             if stopped():
                 return None
             mid = round(0.5 * (lo + hi), 6)
-            if attempt(mid, top).success:
+            ok, stepping, final = probe(mid, top_m=high)
+            if ok and cost_to_top + stepping + final <= REQUEST_ITERATION_BUDGET:
                 lo = mid
             else:
                 hi = mid
         high = lo
-    # Downward: the grid points below the anchor, then the lowest hop.
-    low, bottom = REACH_START_M, anchor
+    low, cost_down = REACH_START_M, 0
     for k in range(-1, GRID_LOWEST - 1, -1):
         if stopped():
             return None
-        outcome = attempt(grid_point(k), bottom)
-        if not outcome.success:
+        ok, stepping, final = probe(grid_point(k))
+        if not ok or cost_down + stepping + final > REQUEST_ITERATION_BUDGET:
             break
-        bottom = keep(grid_point(k), outcome)
+        cost_down += stepping
         low = grid_point(k)
-    if bottom.target_m == grid_point(GRID_LOWEST) and attempt(MIN_HOP_HEIGHT_M, bottom).success:
-        low = MIN_HOP_HEIGHT_M
-    if cache is not None:
+    if low == grid_point(GRID_LOWEST):
+        ok, stepping, final = probe(MIN_HOP_HEIGHT_M)
+        if ok and cost_down + stepping + final <= REQUEST_ITERATION_BUDGET:
+            low = MIN_HOP_HEIGHT_M
+    if keep_range:
         cache.store_reachable(low, high)
     return low, high

@@ -224,25 +224,35 @@ class PlanningService:
             return job.time_limit_s - (time.perf_counter() - start)
 
         with self._solve_lock:
-            neighbour = None if job.cold_start else _cached_neighbour(cache, job)
-            outcome = _run(params, job, neighbour, max_iter=DIRECT_MAX_ITER)
-            iterations = outcome.iterations
-            via = ""
-            if outcome.status in _MAYBE_UNREACHABLE and seconds_left() > 0.01:
+            near = None if job.cold_start else _cached_neighbour(cache, job)
+            outcome, iterations, via = None, 0, ""
+            if _direct_first(target, near, top):
+                outcome = _run(params, job, None if near is None else near[0],
+                               max_iter=DIRECT_MAX_ITER)
+                iterations = outcome.iterations
+            if (outcome is None or outcome.status in _MAYBE_UNREACHABLE) and (
+                    seconds_left() > 0.01):
                 chain = continuation.plan_by_continuation(
                     params, target, nodes_per_phase=nodes, cache=cache,
                     use_cache=not job.cold_start, top_m=top,
                     iteration_budget=continuation.REQUEST_ITERATION_BUDGET - iterations,
                     time_limit_s=job.time_limit_s, deadline=seconds_left)
                 iterations += chain.iterations
-                if chain.outcome is not None and chain.outcome.success:
+                if chain.outcome is not None and (chain.outcome.success or outcome is None):
                     outcome = chain.outcome
                     via = (f"; by continuation along the reach grid ({chain.steps} grid "
                            f"steps solved, {iterations} iterations in all)")
-                else:  # the direct attempt's answer is about the target itself: kept
+                elif outcome is not None:  # the direct attempt's answer is about the target
                     why = chain.message or (
                         "" if chain.outcome is None else chain.outcome.message)
                     via = f"; continuation did not reach it either: {why}"
+                else:
+                    return PlanResponse(PlanStatus.TIME_LIMIT, f"no plan for {target * 1e3:.1f} "
+                                        f"mm on {terrain}: {chain.message}",
+                                        iterations=iterations)
+            if outcome is None:  # no time was left for any solve
+                return PlanResponse(PlanStatus.TIME_LIMIT, f"no plan for {target * 1e3:.1f} mm "
+                                    f"on {terrain}: the time limit was spent before a solve")
         _store(cache, target, outcome)
         message = outcome.message + via
         if outcome.success and outcome.plan is not None:
@@ -319,13 +329,16 @@ class PlanningService:
                              f"{'ok' if outcome.success else outcome.message}")
 
 
-def _cached_neighbour(cache: SolutionCache, job: ResolvedRequest) -> Neighbour | None:
-    """The cached solution nearest the request's target, to warm-start from."""
+def _cached_neighbour(
+    cache: SolutionCache, job: ResolvedRequest
+) -> tuple[Neighbour, float] | None:
+    """The cached solution nearest the request's target, to warm-start from, and its
+    target [m]."""
     hit = cache.nearest(job.target_apex_height_m)
     if hit is None:
         return None
     return Neighbour(hit.guess, f"cache:{job.terrain}:{hit.target_m * 1e3:.1f}mm",
-                     hit.target_offset_m)
+                     hit.target_offset_m), hit.target_m
 
 
 def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None, *,
@@ -338,6 +351,19 @@ def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None,
         time_limit_s=job.time_limit_s, max_iter=max_iter,
         target_offset_m=0.0 if neighbour is None else neighbour.target_offset_m,
     )
+
+
+def _direct_first(target_m: float, near: tuple[Neighbour, float] | None,
+                  top_m: float | None) -> bool:
+    """Whether to try the target directly (from the nearest cached solution, or from
+    zeros) before continuation: when a cached solution is within one grid step, or the
+    target is near the cold-start anchor (a cold start there is as cheap as the
+    anchor's), or the range is not known (the direct attempt is all the service knew
+    before). Otherwise a failing direct attempt only spends the request's budget."""
+    if top_m is None or near is None and abs(
+            target_m - continuation.REACH_START_M) <= 2 * continuation.REACH_STEP_M + 1e-9:
+        return True
+    return near is not None and abs(near[1] - target_m) <= continuation.REACH_STEP_M + 1e-9
 
 
 def _reach_hint(terrain: str, nodes: int) -> str:
