@@ -11,8 +11,10 @@ import pytest
 
 from terrain_jump.errors import ParameterError
 from terrain_jump.params import load_model_params
+from terrain_jump.planning import continuation
+from terrain_jump.planning.outcome import PlanStatus
 from terrain_jump.planning.request import PlanRequest
-from terrain_jump.planning.service import PlanningService
+from terrain_jump.planning.service import DIRECT_MAX_ITER, PlanningService
 from terrain_jump.planning.solution_cache import SolutionCache
 from terrain_jump.resources import default_params_dir
 
@@ -142,3 +144,97 @@ def test_solution_cache_round_trip_nearest_and_corruption(tmp_path):
     assert not [p for p in cache.directory.iterdir() if p.name.startswith(".")]
     cache.store_reachable(0.005, 0.2)
     assert SolutionCache(tmp_path, params, 31).load_reachable() == (0.005, 0.2)
+
+
+# --- the reachable range holds, for any node count ----------------------------------------
+
+# What one request may cost: a direct attempt (up to 4 solves of DIRECT_MAX_ITER, each
+# possibly with the scaling fallback) and the continuation's budget.
+REQUEST_ITERATION_BOUND = 8 * DIRECT_MAX_ITER + continuation.REQUEST_ITERATION_BUDGET
+
+
+@pytest.fixture(scope="module")
+def ranges(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[float, float]]:
+    """Each terrain's reachable range, found once (in a cache of its own)."""
+    cache_dir = tmp_path_factory.mktemp("range_cache")
+    finder = PlanningService(params_dir=PARAMS_DIR, default_terrain="rigid",
+                             cache_dir=cache_dir)
+    found = {t: finder.find_reachable_range(t) for t in ("rigid", "poppy_seeds")}
+    assert all(r is not None for r in found.values()), found
+    return found  # type: ignore[return-value]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", ["rigid", "poppy_seeds"])
+def test_every_target_of_the_range_plans_from_an_empty_cache(tmp_path, ranges, terrain):
+    """30 seeded random targets across the range, as the service receives them, from a
+    cache that holds the range alone: all planned within the iteration bound; a target
+    just above is refused before any solve."""
+    low, high = ranges[terrain]
+    assert low <= 0.03 and high >= 0.09  # the paper's range at least
+    service = PlanningService(params_dir=PARAMS_DIR, default_terrain=terrain,
+                              cache_dir=tmp_path / "cache")
+    service.cache_for(terrain, 31).store_reachable(low, high)
+    rng = np.random.default_rng(20261216)
+    targets = [low, high, *rng.uniform(low, high, 28)]
+    for target in targets:
+        response = service.plan(PlanRequest(float(target), terrain))
+        assert response.success, (target, response.message)
+        assert 0 < response.iterations <= REQUEST_ITERATION_BOUND, response.message
+        hop = response.plan.predicted_apex_height_m
+        assert abs(hop - target) <= 0.002 * target + 1e-9  # verified in simulation
+    outside = service.plan(PlanRequest(high + 0.002, terrain))
+    assert outside.status is PlanStatus.OUT_OF_RANGE and outside.iterations == 0
+    assert f"{low * 1e3:.1f} to {high * 1e3:.1f} mm" in outside.message
+
+
+@pytest.mark.parametrize("terrain, target", [("rigid", 0.1985), ("poppy_seeds", 0.0985)])
+def test_a_high_target_plans_from_an_empty_cache_by_continuation(tmp_path, terrain, target):
+    """Far from the cold-start anchor and with nothing cached, the request walks the
+    range search's grid (stepping stones left in the cache) instead of a long cold
+    solve, within the per-request budget."""
+    service = PlanningService(params_dir=PARAMS_DIR, default_terrain=terrain,
+                              cache_dir=tmp_path / "cache")
+    service.cache_for(terrain, 31).store_reachable(0.005, target + 0.001)
+    response = service.plan(PlanRequest(target, terrain))
+    assert response.success, response.message
+    assert "by continuation along the reach grid" in response.message
+    assert response.iterations <= continuation.REQUEST_ITERATION_BUDGET
+    grid = [round(continuation.grid_point(k), 5) for k in range(0, 7)]  # 30..90 mm
+    assert set(grid) <= set(service.cache_for(terrain, 31).targets())
+
+
+@pytest.mark.parametrize("nodes", [11, 61])
+def test_above_the_range_is_refused_before_any_solve_at_any_node_count(service, nodes):
+    service.cache_for("rigid", 31).store_reachable(0.005, 0.2)
+    response = service.plan(PlanRequest(3.0, "rigid", nodes))
+    assert response.status is PlanStatus.OUT_OF_RANGE, response.message
+    assert response.iterations == 0 and response.plan is None
+    assert service.cache_for("rigid", nodes).targets() == []  # no solve ran
+    assert "5.0 to 200.0 mm" in response.message
+    assert f"that is the range at 31 nodes per phase, the one at {nodes} is not known" in (
+        response.message)
+    assert f"`terrain-jump reach --terrain rigid --nodes {nodes}`" in response.message
+
+
+def test_a_node_counts_own_range_applies_once_known(service):
+    service.cache_for("rigid", 31).store_reachable(0.005, 0.2)
+    service.cache_for("rigid", 11).store_reachable(0.005, 0.1)
+    response = service.plan(PlanRequest(0.15, "rigid", 11))
+    assert response.status is PlanStatus.OUT_OF_RANGE and response.iterations == 0
+    assert "5.0 to 100.0 mm" in response.message and "31 nodes" not in response.message
+
+
+def test_an_identical_request_is_served_from_the_cache(service):
+    first = service.plan(PlanRequest(0.06))
+    assert first.success and first.iterations > 0
+    again = service.plan(PlanRequest(0.06))
+    assert again.success and again.iterations == 0
+    assert again.message.startswith("served from the cache")
+    assert "0 iterations" not in again.message
+    assert again.plan.z_d == first.plan.z_d and again.plan.id != first.plan.id
+    assert again.plan.iterations == 0
+    assert again.plan.warm_start_from == f"cache:plan:{first.plan.id}"
+    # A cold start asked for is solved, not served.
+    cold = service.plan(PlanRequest(0.06, cold_start=True))
+    assert cold.success and cold.iterations > 0
