@@ -199,6 +199,7 @@ class ChainResult:
     start: Step | None  # where the last solve started from
     message: str = ""  # why the chain stopped short, when it did
     final_iterations: int = 0  # of the last step, to the target itself
+    out_of_time: bool = False  # stopped by the time limit (else by the iteration budget)
 
 
 def grid_point(k: int) -> float:
@@ -283,7 +284,7 @@ def plan_by_continuation(
     top_m: float | None = None,
     iteration_budget: int = REQUEST_ITERATION_BUDGET,
     time_limit_s: float = 5.0,
-    deadline: Callable[[], float] | None = None,
+    spent_s: float = 0.0,
 ) -> ChainResult:
     """Plan ``target_m`` the way the reachable range was found: from a cold start at the
     anchor (REACH_START_M), warm along the grid (REACH_STEP_M) to the grid point just
@@ -292,8 +293,9 @@ def plan_by_continuation(
     from ``cache`` when ``use_cache`` (else recomputed) and stored there.
 
     Each solve is capped at STEP_MAX_ITER iterations and the chain at
-    ``iteration_budget`` (checked between steps); ``deadline`` () -> seconds left bounds
-    the wall clock as a guard, between steps too.
+    ``iteration_budget`` (checked between steps). ``time_limit_s`` caps IPOPT's time
+    over the chain and the ``spent_s`` already spent by the request (as it caps the
+    solves of one plan): a guard for the caller, checked between steps too.
     """
     terrain = params.terrain.name
     k_end = grid_index(target_m, top_m)
@@ -302,8 +304,15 @@ def plan_by_continuation(
     previous: Step | None = None
     inner: Step | None = None  # the grid point before ``previous``
 
+    solve_s = spent_s
+
     def out_of_time() -> bool:
-        return deadline is not None and deadline() < 0.01
+        return solve_s >= time_limit_s
+
+    def spent(by_time: bool) -> str:
+        if by_time:
+            return f"the time limit of {time_limit_s:g} s (IPOPT time) spent"
+        return f"the request's iteration budget of {iteration_budget} spent"
 
     for k in ks:
         g = grid_point(k)
@@ -313,8 +322,8 @@ def plan_by_continuation(
             continue
         if used >= iteration_budget or out_of_time():
             return ChainResult(None, used, steps, previous,
-                               f"the request's iteration budget or time limit spent "
-                               f"on the way, at {g * 1e3:.0f} mm")
+                               f"{spent(out_of_time())} on the way, at {g * 1e3:.0f} mm",
+                               out_of_time=out_of_time())
         # Each solve gets the whole request's limit (one IPOPT solver per limit; the
         # deadline between steps is the guard): iterations, not seconds, decide.
         # A grid point is only a stepping stone: unverified (the NLP's own solution, its
@@ -323,6 +332,7 @@ def plan_by_continuation(
                              nodes_per_phase=nodes_per_phase, time_limit_s=time_limit_s,
                              verify=False)
         used += outcome.iterations
+        solve_s += outcome.solve_time_s
         steps += 1
         if not outcome.success or outcome.solution is None:
             if previous is None:
@@ -335,8 +345,8 @@ def plan_by_continuation(
         inner, previous = previous, _step_from(outcome, g,
                                                f"continuation:{terrain}:{g * 1e3:.1f}mm")
     if used >= iteration_budget or out_of_time():
-        return ChainResult(None, used, steps, previous,
-                           "the request's iteration budget or time limit spent")
+        return ChainResult(None, used, steps, previous, spent(out_of_time()),
+                           out_of_time=out_of_time())
     starts = [st for st in (previous, inner) if st is not None]
     outcome = solve_step(params, target_m, starts, nodes_per_phase=nodes_per_phase,
                          time_limit_s=time_limit_s)

@@ -199,7 +199,6 @@ class PlanningService:
         )
 
     def _plan(self, request: PlanRequest) -> PlanResponse:
-        start = time.perf_counter()
         job = self.resolve(request)
         target, terrain, nodes = job.target_apex_height_m, job.terrain, job.nodes_per_phase
         params = self.params_for(terrain)
@@ -220,9 +219,6 @@ class PlanningService:
         # Continuation never steps above the range's top (grid points there fail).
         top = reachable[1] if known_at == nodes and reachable is not None else None
 
-        def seconds_left() -> float:
-            return job.time_limit_s - (time.perf_counter() - start)
-
         with self._solve_lock:
             near = None if job.cold_start else _cached_neighbour(cache, job)
             outcome, iterations, via = None, 0, ""
@@ -230,13 +226,14 @@ class PlanningService:
                 outcome = _run(params, job, None if near is None else near[0],
                                max_iter=DIRECT_MAX_ITER)
                 iterations = outcome.iterations
+            spent_s = 0.0 if outcome is None else outcome.solve_time_s
             if (outcome is None or outcome.status in _MAYBE_UNREACHABLE) and (
-                    seconds_left() > 0.01):
+                    spent_s < job.time_limit_s):
                 chain = continuation.plan_by_continuation(
                     params, target, nodes_per_phase=nodes, cache=cache,
                     use_cache=not job.cold_start, top_m=top,
                     iteration_budget=continuation.REQUEST_ITERATION_BUDGET - iterations,
-                    time_limit_s=job.time_limit_s, deadline=seconds_left)
+                    time_limit_s=job.time_limit_s, spent_s=spent_s)
                 iterations += chain.iterations
                 if chain.outcome is not None and (chain.outcome.success or outcome is None):
                     outcome = chain.outcome
@@ -247,7 +244,9 @@ class PlanningService:
                         "" if chain.outcome is None else chain.outcome.message)
                     via = f"; continuation did not reach it either: {why}"
                 else:
-                    return PlanResponse(PlanStatus.TIME_LIMIT, f"no plan for {target * 1e3:.1f} "
+                    status = (PlanStatus.TIME_LIMIT if chain.out_of_time
+                              else PlanStatus.SOLVER_FAILED)
+                    return PlanResponse(status, f"no plan for {target * 1e3:.1f} "
                                         f"mm on {terrain}: {chain.message}",
                                         iterations=iterations)
             if outcome is None:  # no time was left for any solve
@@ -357,11 +356,11 @@ def _direct_first(target_m: float, near: tuple[Neighbour, float] | None,
                   top_m: float | None) -> bool:
     """Whether to try the target directly (from the nearest cached solution, or from
     zeros) before continuation: when a cached solution is within one grid step, or the
-    target is near the cold-start anchor (a cold start there is as cheap as the
-    anchor's), or the range is not known (the direct attempt is all the service knew
+    target is below or near the cold-start anchor (a cold start there is as cheap as
+    the anchor's), or the range is not known (the direct attempt is all the service knew
     before). Otherwise a failing direct attempt only spends the request's budget."""
-    if top_m is None or near is None and abs(
-            target_m - continuation.REACH_START_M) <= 2 * continuation.REACH_STEP_M + 1e-9:
+    if top_m is None or near is None and (
+            target_m <= continuation.REACH_START_M + 2 * continuation.REACH_STEP_M + 1e-9):
         return True
     return near is not None and abs(near[1] - target_m) <= continuation.REACH_STEP_M + 1e-9
 
