@@ -24,9 +24,15 @@ def add_parser(subparsers: Any) -> None:
     plan = sub.add_parser(
         "plan", help="cold and warm solve times, iterations, objectives per terrain and target",
         description="For every target of the paper's ranges (rigid 30-100 mm, poppy seeds "
-        "30-90 mm, 5 mm steps): IPOPT time from zeros (cold) and from the solution 5 mm "
-        "lower (warm), a whole verified plan, and the refusal time of an unreachable target.",
+        "30-90 mm, 5 mm steps) or, with --range whole, of the whole reachable range (10 mm "
+        "steps): IPOPT time from zeros (cold) and from the solution 5 mm lower (warm), a "
+        "whole verified plan, a request through the planning service from a cache holding "
+        "the range alone and with the target 5 mm lower (time and all its iterations), and "
+        "the refusal time of an unreachable target.",
     )
+    plan.add_argument("--range", choices=["paper", "whole"], default="paper", dest="range_mode",
+                      help="targets: the paper's 30-100 mm (default) or the whole reachable "
+                      "range as the service finds it")
     plan.add_argument("--terrain", action="append", dest="terrains", metavar="NAME",
                       help="terrain to benchmark (repeatable; default: rigid and poppy_seeds)")
     plan.add_argument("--repeats", type=int_in_range(1, 1000), default=3, metavar="R",
@@ -59,7 +65,8 @@ def run_bench_plan(args: argparse.Namespace) -> int:
         print(line, file=sys.stderr, flush=True)
 
     result = plan_bench.run(terrains=terrains, repeats=args.repeats, params_dir=args.params_dir,
-                            nodes=args.nodes, with_plan=not args.no_plan, progress=progress)
+                            nodes=args.nodes, with_plan=not args.no_plan, progress=progress,
+                            range_mode=args.range_mode)
     if args.json:
         print(json.dumps(result, indent=1))
     else:
