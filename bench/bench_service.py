@@ -75,6 +75,15 @@ WARM_CASES: list[tuple[str, dict[str, Any]]] = [
     ("warm: poppy_seeds 80 mm", {"target": 0.08, "terrain": "poppy_seeds"}),
 ]
 
+# Near a cached target but never the same twice (0.1 mm further each repeat): a
+# warm solve with its verification, where the cases above are exact repeats, which
+# the service answers from the cache without a solve.
+NEAR_CASES: list[tuple[str, dict[str, Any]]] = [
+    ("warm near: rigid 60 mm + k*0.1", {"target": 0.06, "terrain": "rigid", "step": 1e-4}),
+    ("warm near: poppy_seeds 60 mm + k*0.1",
+     {"target": 0.06, "terrain": "poppy_seeds", "step": 1e-4}),
+]
+
 _LOG_TOTAL = re.compile(r"plan_jump apex .*: planned .*; ([0-9.]+) s in all")
 
 
@@ -116,26 +125,27 @@ def bench(args: argparse.Namespace, tmp: Path, domain: int, suite_down: threadin
         results["prefill_s"] = wait_for_prefill(log, suite_down)
         say(f"prefill done in {results['prefill_s']:.0f} s")
 
-        def one(case: dict[str, Any]) -> tuple[Any, Any]:
-            req = client.request(case["target"], case["terrain"],
+        def one(case: dict[str, Any], k: int = 0) -> tuple[Any, Any]:
+            target = case["target"] + k * case.get("step", 0.0)
+            req = client.request(target, case["terrain"],
                                  nodes_per_phase=case.get("nodes", 0))
             r = client.call(req, 60.0, should_stop=suite_down.is_set)
-            c = core.plan(PlanRequest(case["target"], case["terrain"], case.get("nodes", 0)))
+            c = core.plan(PlanRequest(target, case["terrain"], case.get("nodes", 0)))
             return r, c
 
         # Warm-up: the first solve of a kind builds its solver, in both processes.
-        for _, case in REFUSED_CASES + WARM_CASES:
-            for _ in range(2):
-                one(case)
+        for _, case in REFUSED_CASES + WARM_CASES + NEAR_CASES:
+            for j in range(2):
+                one(case, -1 - j)
         log_seen = len(_LOG_TOTAL.findall(log.read_text(errors="replace")))
 
         rows = []
-        for label, case in REFUSED_CASES + WARM_CASES:
+        for label, case in REFUSED_CASES + WARM_CASES + NEAR_CASES:
             rtt, core_t, ipopt, its_dds, its_core, over, ok = [], [], [], [], [], [], []
             matched: list[float] = []
             messages = set()
-            for _ in range(args.repeats):
-                r, c = one(case)
+            for k in range(args.repeats):
+                r, c = one(case, k + 1)
                 rtt.append(r.round_trip_s)
                 core_t.append(c.total_time_s)
                 over.append(r.round_trip_s - c.total_time_s)
