@@ -1,7 +1,9 @@
 """``terrain-jump reach``: the reachable hop heights of a terrain (no ROS).
 
 The range is found once per parameter set and node count (continuation and
-bisection on verified plans, seconds) and kept in the solution cache, where
+bisection on verified plans, each probe planned as the service plans a request
+from an empty cache, within its iteration budget; seconds) and kept in the
+solution cache, where
 ``terrain-jump plan`` and the planner node find it: a target outside it is
 then refused before any solve.
 """
@@ -33,10 +35,12 @@ def add_parser(subparsers: Any) -> None:
         "reach",
         help="the reachable hop heights of a terrain (found once, then cached)",
         description="Print the lowest and highest hop height with a verified plan on a "
-        "terrain under the force and stroke limits. Read from the solution cache, or found "
-        "by continuation and bisection on verified plans (10-30 s, progress on stderr) and "
-        "stored there, so that `terrain-jump plan` and the planner node refuse targets "
-        "outside it at once. Exit code: 0 found, 1 no plan at all, 2 bad input.",
+        "terrain under the force and stroke limits, at a node count (--nodes). Read from the "
+        "solution cache, or found by continuation and bisection on verified plans, each "
+        "planned as the service plans a request from an empty cache within its iteration "
+        "budget (5-25 s at 31 nodes, progress on stderr), and stored there, so that "
+        "`terrain-jump plan` and the planner node plan every target inside it and refuse "
+        "targets outside it at once. Exit code: 0 found, 1 no plan at all, 2 bad input.",
     )
     add_terrain_arguments(reach, plot=False)
     add_cache_argument(reach)
@@ -59,8 +63,8 @@ def run_reach(args: argparse.Namespace) -> int:
         found = cached
         if found is None:
             if not args.json:
-                print(f"finding the reachable range on {args.terrain} (verified plans, "
-                      f"10-30 s) ...", file=sys.stderr)
+                print(f"finding the reachable range on {args.terrain} at {args.nodes} nodes "
+                      f"per phase (verified plans, seconds) ...", file=sys.stderr)
             found = service.find_reachable_range(
                 args.terrain, args.nodes, recompute=True,
                 progress=lambda line: print(f"  {line}", file=sys.stderr, flush=True))

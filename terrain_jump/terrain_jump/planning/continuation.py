@@ -7,9 +7,13 @@ continuation upward and downward and keeps, per target, the lower-effort
 solution; a cold start from zeros may land in another family, which it
 reports when asked to compare.
 
-The reachable range is found the same way, on verified plans: continuation
-upward in steps, then bisection between the highest plan that hits its target
-in simulation and the lowest that does not. (Maximising the hop inside the
+The reachable range is found the way the planning service plans a request
+from an empty cache (:func:`plan_by_continuation`): a cold start at the
+anchor REACH_START_M, warm steps along a REACH_STEP_M grid, each solve capped
+at STEP_MAX_ITER iterations and a request at REQUEST_ITERATION_BUDGET, then
+bisection on verified plans above the highest grid point. So every target of
+the range plans as the service receives it, in few iterations, whatever the
+cache holds and however loaded the machine. (Maximising the hop inside the
 NLP is no substitute: the optimiser then exploits the trapezoidal rule's
 error and "reaches" heights the simulated robot does not.)
 """

@@ -162,7 +162,8 @@ class PlanningService:
         """The reachable range that applies to ``nodes`` and the node count it was found
         for: its own if cached, else that of the default node count (the NLP's
         discretisation moves the range little; a request above it is refused with a
-        word that it is another node count's), else (None, None)."""
+        word that it is another node count's), else that of the nearest node count in
+        use, else (None, None)."""
         own = self.cache_for(terrain, nodes).load_reachable()
         if own is not None:
             return own, nodes
@@ -170,6 +171,12 @@ class PlanningService:
             other = self.cache_for(terrain, self.default_nodes).load_reachable()
             if other is not None:
                 return other, self.default_nodes
+        with self._tables_lock:  # any other node count in use, the nearest first
+            opened = sorted((abs(n - nodes), n) for (t, n) in self._caches if t == terrain)
+        for _, n in opened:
+            other = self.cache_for(terrain, n).load_reachable()
+            if other is not None:
+                return other, n
         return None, None
 
     # --- planning -------------------------------------------------------
