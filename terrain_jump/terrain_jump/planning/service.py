@@ -164,20 +164,32 @@ class PlanningService:
         discretisation moves the range little; a request above it is refused with a
         word that it is another node count's), else that of the nearest node count in
         use, else (None, None)."""
-        own = self.cache_for(terrain, nodes).load_reachable()
-        if own is not None:
-            return own, nodes
+        with self._tables_lock:
+            opened = (terrain, nodes) in self._caches
+        # Opening a node count's cache builds its NLP (seconds at 201 nodes): not done
+        # just to find that it has no range of its own on disk.
+        if opened or self._range_on_disk(terrain, nodes):
+            own = self.cache_for(terrain, nodes).load_reachable()
+            if own is not None:
+                return own, nodes
         if nodes != self.default_nodes:
             other = self.cache_for(terrain, self.default_nodes).load_reachable()
             if other is not None:
                 return other, self.default_nodes
         with self._tables_lock:  # any other node count in use, the nearest first
-            opened = sorted((abs(n - nodes), n) for (t, n) in self._caches if t == terrain)
-        for _, n in opened:
+            in_use = sorted((abs(n - nodes), n) for (t, n) in self._caches if t == terrain)
+        for _, n in in_use:
             other = self.cache_for(terrain, n).load_reachable()
             if other is not None:
                 return other, n
         return None, None
+
+    def _range_on_disk(self, terrain: str, nodes: int) -> bool:
+        """True when some cache directory of this parameter set and node count (of any
+        formulation) holds a reachable range."""
+        prefix = f"{terrain}-{self.params_for(terrain).fingerprint()}-n{nodes}"
+        return any(self.cache_dir.glob(f"{prefix}/reachable.json")) or any(
+            self.cache_dir.glob(f"{prefix}-*/reachable.json"))
 
     # --- planning -------------------------------------------------------
 
@@ -209,7 +221,6 @@ class PlanningService:
         job = self.resolve(request)
         target, terrain, nodes = job.target_apex_height_m, job.terrain, job.nodes_per_phase
         params = self.params_for(terrain)
-        cache = self.cache_for(terrain, nodes)
         reachable, known_at = self.known_range(terrain, nodes)
         refusal = out_of_range(params, target, reachable)
         if refusal is not None:  # refused at once: no waiting for the solve lock
@@ -217,6 +228,7 @@ class PlanningService:
                 refusal += (f"; that is the range at {known_at} nodes per phase, the one at "
                             f"{nodes} is not known yet: {_reach_hint(terrain, nodes)} finds it")
             return PlanResponse(PlanStatus.OUT_OF_RANGE, refusal)
+        cache = self.cache_for(terrain, nodes)
         key = (terrain, nodes, target)
         if not job.cold_start:
             with self._tables_lock:

@@ -238,3 +238,13 @@ def test_an_identical_request_is_served_from_the_cache(service):
     # A cold start asked for is solved, not served.
     cold = service.plan(PlanRequest(0.06, cold_start=True))
     assert cold.success and cold.iterations > 0
+
+
+def test_a_refusal_at_another_node_count_builds_no_nlp(service):
+    """Without a range of its own on disk, a node count's cache (and its NLP, seconds
+    to build at 201 nodes) is not opened just to refuse."""
+    service.cache_for("rigid", 31).store_reachable(0.005, 0.2)
+    response = service.plan(PlanRequest(0.5, "rigid", 201))
+    assert response.status is PlanStatus.OUT_OF_RANGE and response.iterations == 0
+    assert ("rigid", 201) not in service._caches
+    assert "`terrain-jump reach --terrain rigid --nodes 201`" in response.message
