@@ -41,11 +41,11 @@ PREFILL_STEP_M = 0.005
 # direct attempt is followed by continuation along the range search's grid, and the
 # message names the unknown reachable range.
 _MAYBE_UNREACHABLE = frozenset({PlanStatus.SOLVER_FAILED, PlanStatus.VERIFICATION_FAILED})
-# The direct attempt (from the nearest cached solution, or from zeros) gets as many
-# iterations per solve as a continuation step (the same IPOPT solver: one is built per
-# iteration and time limit): a cold start inside the paper's range needs 10-60; one
-# that needs more is left for continuation, whose steps converge in a few.
-DIRECT_MAX_ITER = continuation.STEP_MAX_ITER
+# The direct attempt (from the nearest cached solution, or from zeros) is capped at
+# this many iterations per solve: inside the range a cold start needs at most about
+# 40 (rigid 5-202 mm, poppy seeds 5-100 mm) and a warm one fewer; a target that needs
+# more is left to continuation, whose steps converge in a few.
+DIRECT_MAX_ITER = 60
 # Verified plans kept in memory per service, served again for an identical request.
 _PLAN_MEMORY = 256
 
@@ -240,37 +240,27 @@ class PlanningService:
 
         with self._solve_lock:
             near = None if job.cold_start else _cached_neighbour(cache, job)
-            outcome, iterations, via = None, 0, ""
-            if _direct_first(target, near, top):
-                outcome = _run(params, job, None if near is None else near[0],
-                               max_iter=DIRECT_MAX_ITER)
-                iterations = outcome.iterations
-            spent_s = 0.0 if outcome is None else outcome.solve_time_s
-            if (outcome is None or outcome.status in _MAYBE_UNREACHABLE) and (
-                    spent_s < job.time_limit_s):
+            outcome = _run(params, job, None if near is None else near[0],
+                           max_iter=DIRECT_MAX_ITER)
+            iterations, via = outcome.iterations, ""
+            if (outcome.status in _MAYBE_UNREACHABLE
+                    and outcome.solve_time_s < job.time_limit_s):
+                # Continuation along the range search's grid, with the whole budget: the
+                # direct attempt's iterations (at most a few capped solves) come on top.
                 chain = continuation.plan_by_continuation(
                     params, target, nodes_per_phase=nodes, cache=cache,
                     use_cache=not job.cold_start, top_m=top,
-                    iteration_budget=continuation.REQUEST_ITERATION_BUDGET - iterations,
-                    time_limit_s=job.time_limit_s, spent_s=spent_s)
+                    iteration_budget=continuation.REQUEST_ITERATION_BUDGET,
+                    time_limit_s=job.time_limit_s, spent_s=outcome.solve_time_s)
                 iterations += chain.iterations
-                if chain.outcome is not None and (chain.outcome.success or outcome is None):
+                if chain.outcome is not None and chain.outcome.success:
                     outcome = chain.outcome
                     via = (f"; by continuation along the reach grid ({chain.steps} grid "
                            f"steps solved, {iterations} iterations in all)")
-                elif outcome is not None:  # the direct attempt's answer is about the target
+                else:  # the direct attempt's answer is about the target itself: kept
                     why = chain.message or (
                         "" if chain.outcome is None else chain.outcome.message)
                     via = f"; continuation did not reach it either: {why}"
-                else:
-                    status = (PlanStatus.TIME_LIMIT if chain.out_of_time
-                              else PlanStatus.SOLVER_FAILED)
-                    return PlanResponse(status, f"no plan for {target * 1e3:.1f} "
-                                        f"mm on {terrain}: {chain.message}",
-                                        iterations=iterations)
-            if outcome is None:  # no time was left for any solve
-                return PlanResponse(PlanStatus.TIME_LIMIT, f"no plan for {target * 1e3:.1f} mm "
-                                    f"on {terrain}: the time limit was spent before a solve")
         _store(cache, target, outcome)
         message = outcome.message + via
         if outcome.success and outcome.plan is not None:
@@ -369,19 +359,6 @@ def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None,
         time_limit_s=job.time_limit_s, max_iter=max_iter,
         target_offset_m=0.0 if neighbour is None else neighbour.target_offset_m,
     )
-
-
-def _direct_first(target_m: float, near: tuple[Neighbour, float] | None,
-                  top_m: float | None) -> bool:
-    """Whether to try the target directly (from the nearest cached solution, or from
-    zeros) before continuation: when a cached solution is within one grid step, or the
-    target is below or near the cold-start anchor (a cold start there is as cheap as
-    the anchor's), or the range is not known (the direct attempt is all the service knew
-    before). Otherwise a failing direct attempt only spends the request's budget."""
-    if top_m is None or near is None and (
-            target_m <= continuation.REACH_START_M + 2 * continuation.REACH_STEP_M + 1e-9):
-        return True
-    return near is not None and abs(near[1] - target_m) <= continuation.REACH_STEP_M + 1e-9
 
 
 def _reach_hint(terrain: str, nodes: int) -> str:

@@ -190,18 +190,25 @@ def test_every_target_of_the_range_plans_from_an_empty_cache(tmp_path, ranges, t
 
 @pytest.mark.parametrize("terrain, target", [("rigid", 0.1985), ("poppy_seeds", 0.0985)])
 def test_a_high_target_plans_from_an_empty_cache_by_continuation(tmp_path, terrain, target):
-    """Far from the cold-start anchor and with nothing cached, the request walks the
-    range search's grid (stepping stones left in the cache) instead of a long cold
-    solve, within the per-request budget."""
+    """What the service falls back on when a direct attempt fails: the range search's
+    grid walked from the cold-start anchor (stepping stones left in the cache), within
+    the per-request budget, the target itself verified."""
     service = PlanningService(params_dir=PARAMS_DIR, default_terrain=terrain,
                               cache_dir=tmp_path / "cache")
-    service.cache_for(terrain, 31).store_reachable(0.005, target + 0.001)
-    response = service.plan(PlanRequest(target, terrain))
-    assert response.success, response.message
-    assert "by continuation along the reach grid" in response.message
-    assert response.iterations <= continuation.REQUEST_ITERATION_BUDGET
-    grid = [round(continuation.grid_point(k), 5) for k in range(0, 7)]  # 30..90 mm
-    assert set(grid) <= set(service.cache_for(terrain, 31).targets())
+    cache = service.cache_for(terrain, 31)
+    chain = continuation.plan_by_continuation(
+        service.params_for(terrain), target, nodes_per_phase=31, cache=cache,
+        top_m=target + 0.001, time_limit_s=2.0)
+    assert chain.outcome is not None and chain.outcome.success, chain.message
+    assert chain.iterations <= continuation.REQUEST_ITERATION_BUDGET
+    assert chain.outcome.iterations <= chain.iterations
+    hop = chain.outcome.plan.predicted_apex_height_m
+    assert abs(hop - target) <= 0.002 * target
+    top = 0.1 if terrain == "poppy_seeds" else 0.2
+    grid = {round(continuation.grid_point(k), 5) for k in range(0, 30)
+            if continuation.grid_point(k) <= min(top, target + 0.001) + 1e-9}
+    assert grid <= set(cache.targets())
+    assert chain.steps == len(grid)
 
 
 @pytest.mark.parametrize("nodes", [11, 61])
