@@ -375,9 +375,9 @@ def _served(plan: Plan) -> PlanResponse:
         warm_start_from=f"cache:plan:{plan.id}")
     return PlanResponse(
         PlanStatus.PLANNED,
-        f"served from the cache: the verified plan for {plan.target_apex_height_m * 1e3:.1f} "
-        f"mm on {plan.terrain} (predicted {plan.predicted_apex_height_m * 1e3:.2f} mm), no "
-        f"solve", served)
+        f"planned {plan.target_apex_height_m * 1e3:.1f} mm on {plan.terrain}: served from "
+        f"the cache (the verified plan of an identical request, predicted "
+        f"{plan.predicted_apex_height_m * 1e3:.2f} mm), no solve", served)
 
 
 def _store(cache: SolutionCache, target_m: float, outcome: PlanOutcome) -> None:

@@ -268,7 +268,7 @@ def test_every_kind_of_response_has_its_status(service):
         (PlanRequest(0.5, "rigid", 5), PlanStatus.OUT_OF_RANGE,
          "that is the range at 31 nodes per phase, the one at 5 is not known yet"),
         (PlanRequest(0.5, "poppy_seeds", 5), PlanStatus.SOLVER_FAILED,
-         "no plan for 500.0 mm on poppy_seeds: IPOPT did not converge"),
+         "no plan for 500.0 mm on poppy_seeds: IPOPT hit its iteration limit of 60"),
         (PlanRequest(0.06, "rigid", 5), PlanStatus.VERIFICATION_FAILED,
          "the plan for 60.0 mm on rigid reaches"),
         (PlanRequest(0.05, "broken"), PlanStatus.INTERNAL_ERROR, "broken.yaml"),

@@ -237,7 +237,7 @@ def test_an_identical_request_is_served_from_the_cache(service):
     assert first.success and first.iterations > 0
     again = service.plan(PlanRequest(0.06))
     assert again.success and again.iterations == 0
-    assert again.message.startswith("served from the cache")
+    assert again.message.startswith("planned 60.0 mm on rigid: served from the cache")
     assert "0 iterations" not in again.message
     assert again.plan.z_d == first.plan.z_d and again.plan.id != first.plan.id
     assert again.plan.iterations == 0
