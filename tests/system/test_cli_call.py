@@ -75,7 +75,10 @@ def test_no_service_exits_2_and_says_so_within_the_timeout() -> None:
         (["--height", "0.06", "--nodes", "1000"], "argument --nodes: must be in [5, 201]"),
         (["--height", "0.06", "--time-limit", "-1"], "argument --time-limit"),
         (["--height", "0.06", "--out", "/nonexistent/dir/p.json"],
-         "--out: directory /nonexistent/dir does not exist"),
+         "the directory /nonexistent/dir does not exist"),
+        (["--height", "0.06", "--out", "/tmp"], "--out: /tmp: is a directory, not a file"),
+        (["--height", "0.06", "--out", ""], "--out: the output path is empty"),
+        (["--height", "0.06", "--out", "/dev/null"], "is not a regular file"),
     ],
 )
 def test_bad_input_exits_2_before_any_call(args: list[str], expected: str) -> None:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from terrain_jump import topics
-from terrain_jump.cli.args import int_in_range, positive_float
+from terrain_jump.cli.args import check_outputs, int_in_range, positive_float
 from terrain_jump.cli.exits import (
     EXIT_FAILED,
     EXIT_OK,
@@ -160,10 +160,9 @@ def run_plan(args: argparse.Namespace) -> int:
     domain_problem = ros_domain_problem()
     if domain_problem:
         return _error(domain_problem)
-    if args.out is not None:
-        parent = args.out.expanduser().resolve().parent
-        if not parent.is_dir():
-            return _error(f"--out: directory {parent} does not exist")
+    out_problem = check_outputs(args)  # before any DDS traffic: no plan asked for in vain
+    if out_problem:
+        return _error(out_problem)
     from terrain_jump.suite import workspace
 
     try:
