@@ -77,7 +77,7 @@ def test_no_service_exits_2_and_says_so_within_the_timeout() -> None:
         (["--height", "0.06", "--out", "/nonexistent/dir/p.json"],
          "the directory /nonexistent/dir does not exist"),
         (["--height", "0.06", "--out", "/tmp"], "--out: /tmp: is a directory, not a file"),
-        (["--height", "0.06", "--out", ""], "--out: the output path is empty"),
+        (["--height", "0.06", "--out", ""], "argument --out: the path is empty"),
         (["--height", "0.06", "--out", "/dev/null"], "is not a regular file"),
     ],
 )

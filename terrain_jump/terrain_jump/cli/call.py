@@ -23,11 +23,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from terrain_jump import topics
-from terrain_jump.cli.args import check_outputs, int_in_range, positive_float
+from terrain_jump.cli.args import check_outputs, int_in_range, output_path, positive_float
 from terrain_jump.cli.exits import (
     EXIT_FAILED,
     EXIT_OK,
@@ -90,7 +89,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                       help="cold start from zeros, as the paper did (ignore the node's cache)")
     plan.add_argument("--time-limit", type=positive_float, default=0.0, metavar="S",
                       help="IPOPT wall-clock limit for this solve [s] (default: the node's)")
-    plan.add_argument("--out", type=Path, metavar="PLAN.json",
+    plan.add_argument("--out", type=output_path, metavar="PLAN.json",
                       help="write the returned plan as a plan file (`terrain-jump simulate` "
                            "executes it)")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
