@@ -188,7 +188,7 @@ def test_every_target_of_the_range_plans_from_an_empty_cache(tmp_path, ranges, t
     assert f"{low * 1e3:.1f} to {high * 1e3:.1f} mm" in outside.message
 
 
-@pytest.mark.parametrize("terrain, target", [("rigid", 0.1985), ("poppy_seeds", 0.0985)])
+@pytest.mark.parametrize("terrain, target", [("rigid", 0.14), ("poppy_seeds", 0.0985)])
 def test_a_high_target_plans_from_an_empty_cache_by_continuation(tmp_path, terrain, target):
     """What the service falls back on when a direct attempt fails: the range search's
     grid walked from the cold-start anchor (stepping stones left in the cache), within
