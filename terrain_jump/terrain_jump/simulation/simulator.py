@@ -14,6 +14,7 @@ plans with and what ``terrain-jump simulate`` runs.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -189,14 +190,9 @@ def simulate(
                                  event_time_tol_s=event_time_tol_s, max_events=max_events,
                                  rest_speed_m_per_s=rest_speed_m_per_s,
                                  max_rest_wait_s=max_rest_wait_s)
-    plant = Plant(
-        params, start_position_m=float(command.position_m[0]),
-        start_time_s=command.start_time_s, saturate_current=saturate_current, rtol=rtol,
-        atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
-        min_hop_height_m=min_hop_height_m,
-    )
-    plant.append(command.time_s, command.position_m, command.velocity_m_per_s)
-    plant.finish()
+    plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
+                         atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
+                         min_hop_height_m=min_hop_height_m)
     t_stop = command.end_time_s + settle_time_s
     rest = plant.rest_state
 
@@ -208,14 +204,9 @@ def simulate(
                                       stop_on=("landing",), samples=True))
         ended_at_landing = steps[-1].stopped_on is not None
 
-    time_arr = np.concatenate([[command.start_time_s], *(s.time_s for s in steps)])
-    states = np.hstack([rest[:, None], *(s.states for s in steps)])
-    phases = [model.initial_phase(params)] + [ph for s in steps for ph in s.phase]
-    if ended_at_landing:
-        phases[-1] = "flight"  # the run ends at the impact: its sample closes the flight
-    z_d, zdot_d, zddot_d = command.evaluate(time_arr)
-    forces = sample_forces(params, states, phases, (z_d, zdot_d, zddot_d),
-                           saturate_current=saturate_current)
+    run = _Samples.of(params, plant, command, steps, saturate_current=saturate_current,
+                      ends_in_flight=ended_at_landing)
+    time_arr, states = run.time_s, run.states
 
     left_ground = apex_time is not None
     liftoff = plant.liftoff_time_s
@@ -232,25 +223,7 @@ def simulate(
         message = "the foot left the ground but the robot did not jump"
     else:
         message = "the robot never left the ground"
-    return SimulationResult(
-        time_s=time_arr,
-        states=states,
-        phase=phases,
-        z_d=z_d,
-        zdot_d=zdot_d,
-        motor_force_n=forces[0],
-        spring_force_n=forces[1],
-        ground_force_n=forces[2],
-        events=plant.events,
-        left_ground=left_ground,
-        liftoff_time_s=liftoff if left_ground else None,
-        apex_time_s=apex_time,
-        hop_height_m=hop,
-        rod_peak_height_m=rod_peak,
-        rest_state=[float(v) for v in rest],
-        message=message,
-        extra={"com_rest_m": plant.com_rest_m, "rest_depth_m": -float(rest[4])},
-    )
+    return run.result(plant, hop_height_m=hop, rod_peak_height_m=rod_peak, message=message)
 
 
 def _simulate_to_rest(
@@ -268,14 +241,9 @@ def _simulate_to_rest(
     max_rest_wait_s: float,
 ) -> SimulationResult:
     """:func:`simulate` with ``until="rest"``: one run through apex, landing and settling."""
-    plant = Plant(
-        params, start_position_m=float(command.position_m[0]),
-        start_time_s=command.start_time_s, saturate_current=saturate_current, rtol=rtol,
-        atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
-        min_hop_height_m=min_hop_height_m,
-    )
-    plant.append(command.time_s, command.position_m, command.velocity_m_per_s)
-    plant.finish()
+    plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
+                         atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
+                         min_hop_height_m=min_hop_height_m)
     rest = plant.rest_state
     t_give_up = command.end_time_s + max_rest_wait_s
     # Up to the apex exactly as until="apex" does (one long advance), so both modes agree
@@ -300,12 +268,8 @@ def _simulate_to_rest(
             rest_time = quiet_since
             break
 
-    time_arr = np.concatenate([[command.start_time_s], *(s.time_s for s in steps)])
-    states = np.hstack([rest[:, None], *(s.states for s in steps)])
-    phases = [model.initial_phase(params)] + [ph for s in steps for ph in s.phase]
-    z_d, zdot_d, zddot_d = command.evaluate(time_arr)
-    forces = sample_forces(params, states, phases, (z_d, zdot_d, zddot_d),
-                           saturate_current=saturate_current)
+    run = _Samples.of(params, plant, command, steps, saturate_current=saturate_current)
+    time_arr, states = run.time_s, run.states
     apex_time = plant.apex_time_s
     left_ground = apex_time is not None
     liftoff = plant.liftoff_time_s
@@ -327,25 +291,70 @@ def _simulate_to_rest(
         else:
             message = (f"{jumped}; not at rest {max_rest_wait_s:g} s after the command's "
                        f"end")
-    return SimulationResult(
-        time_s=time_arr,
-        states=states,
-        phase=phases,
-        z_d=z_d,
-        zdot_d=zdot_d,
-        motor_force_n=forces[0],
-        spring_force_n=forces[1],
-        ground_force_n=forces[2],
-        events=plant.events,
-        left_ground=left_ground,
-        liftoff_time_s=liftoff if left_ground else None,
-        apex_time_s=apex_time,
-        hop_height_m=hop,
-        rod_peak_height_m=rod_peak,
-        rest_state=[float(v) for v in rest],
-        message=message,
-        extra={"com_rest_m": plant.com_rest_m, "rest_depth_m": -float(rest[4])},
-        until="rest",
-        landing_time_s=landing,
-        rest_time_s=rest_time,
+    return run.result(plant, hop_height_m=hop, rod_peak_height_m=rod_peak, message=message,
+                      until="rest", landing_time_s=landing, rest_time_s=rest_time)
+
+
+def _start_plant(
+    params: ModelParams,
+    command: HermiteCommand,
+    *,
+    saturate_current: bool,
+    rtol: float,
+    atol: float,
+    event_time_tol_s: float,
+    max_events: int,
+    min_hop_height_m: float,
+) -> Plant:
+    """A plant at rest at the command's start, given the whole command at once."""
+    plant = Plant(
+        params, start_position_m=float(command.position_m[0]),
+        start_time_s=command.start_time_s, saturate_current=saturate_current, rtol=rtol,
+        atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
+        min_hop_height_m=min_hop_height_m,
     )
+    plant.append(command.time_s, command.position_m, command.velocity_m_per_s)
+    plant.finish()
+    return plant
+
+
+@dataclass
+class _Samples:
+    """The samples of a run (the rest state first) with the command and the forces."""
+
+    time_s: FloatArray
+    states: FloatArray
+    phases: list[str]
+    z_d: FloatArray
+    zdot_d: FloatArray
+    forces: FloatArray
+    rest: FloatArray
+
+    @classmethod
+    def of(cls, params: ModelParams, plant: Plant, command: HermiteCommand,
+           steps: list[PlantStep], *, saturate_current: bool,
+           ends_in_flight: bool = False) -> _Samples:
+        rest = plant.rest_state
+        time_s = np.concatenate([[command.start_time_s], *(s.time_s for s in steps)])
+        states = np.hstack([rest[:, None], *(s.states for s in steps)])
+        phases = [model.initial_phase(params)] + [ph for s in steps for ph in s.phase]
+        if ends_in_flight:
+            phases[-1] = "flight"  # the run ends at the impact: its sample closes the flight
+        z_d, zdot_d, zddot_d = command.evaluate(time_s)
+        forces = sample_forces(params, states, phases, (z_d, zdot_d, zddot_d),
+                               saturate_current=saturate_current)
+        return cls(time_s, states, phases, z_d, zdot_d, forces, rest)
+
+    def result(self, plant: Plant, **figures: Any) -> SimulationResult:
+        """The SimulationResult of these samples; ``figures`` = the run's own summary."""
+        apex = plant.apex_time_s
+        return SimulationResult(
+            time_s=self.time_s, states=self.states, phase=self.phases, z_d=self.z_d,
+            zdot_d=self.zdot_d, motor_force_n=self.forces[0],
+            spring_force_n=self.forces[1], ground_force_n=self.forces[2],
+            events=plant.events, left_ground=apex is not None,
+            liftoff_time_s=plant.liftoff_time_s if apex is not None else None,
+            apex_time_s=apex, rest_state=[float(v) for v in self.rest],
+            extra={"com_rest_m": plant.com_rest_m, "rest_depth_m": -float(self.rest[4])},
+            **figures,
+        )
