@@ -187,11 +187,15 @@ def test_a_concurrent_request_is_busy_and_parameters_stay_responsive(
     decided that before, and the checks could be skipped)."""
     from rcl_interfaces.srv import GetParameters
 
+    # Earlier tests of this module may have planned the same request: wait for one more
+    # "planning" line than the log holds now, i.e. for this request to be the active one.
+    started = "apex 0.06 m on poppy_seeds: planning"
+    before = suite.planner_log().count(started)
     hold_file.touch()
     try:
         first = client.plan_jump.call_async(request(0.06, "poppy_seeds", time_limit=30.0))
         deadline = time.monotonic() + 30
-        while "apex 0.06 m on poppy_seeds: planning" not in suite.planner_log():
+        while suite.planner_log().count(started) <= before:
             assert time.monotonic() < deadline, suite.planner_log()
             time.sleep(0.02)
         second = client.call(client.plan_jump, request(0.05, "rigid"), timeout_s=5.0)
