@@ -115,16 +115,9 @@ class Plan:
         if n > MAX_PLAN_SAMPLES:
             raise PlanFileError(
                 f"plan {self.id!r}: {n} samples is too many (at most {MAX_PLAN_SAMPLES})")
-        for name in NODE_ARRAYS:
-            values = getattr(self, name)
-            if name in ("time", "z_d", "zdot_d") or values:
-                if len(values) != n:
-                    raise PlanFileError(
-                        f"plan {self.id!r}: '{name}' has {len(values)} samples, "
-                        f"'time' has {n}"
-                    )
-                if not all(math.isfinite(v) for v in values):
-                    raise PlanFileError(f"plan {self.id!r}: '{name}' has a NaN or infinite value")
+        required = ("time", "z_d", "zdot_d")
+        self._check_arrays([a for a in NODE_ARRAYS if a in required or getattr(self, a)],
+                           "time")
         t = np.asarray(self.time, dtype=float)
         if np.any(np.diff(t) <= 0.0):
             k = int(np.argmax(np.diff(t) <= 0.0))
@@ -136,20 +129,9 @@ class Plan:
             raise PlanFileError(
                 f"plan {self.id!r}: lasts {float(t[-1] - t[0]):g} s, at most "
                 f"{MAX_PLAN_DURATION_S:g} s (a jump lasts a fraction of a second)")
-        if float(np.max(np.abs(np.asarray(self.z_d, dtype=float)))) > MAX_COMMAND_M:
-            raise PlanFileError(
-                f"plan {self.id!r}: 'z_d' reaches beyond {MAX_COMMAND_M:g} m (metres of "
-                f"stroke are no command of this robot)")
-        m = len(self.landing_time)
-        for name in LANDING_ARRAYS:
-            values = getattr(self, name)
-            if len(values) != m:
-                raise PlanFileError(
-                    f"plan {self.id!r}: '{name}' has {len(values)} samples, "
-                    f"'landing_time' has {m}")
-            if not all(math.isfinite(v) for v in values):
-                raise PlanFileError(f"plan {self.id!r}: '{name}' has a NaN or infinite value")
-        if m:
+        self._check_command_bound("z_d")
+        self._check_arrays(list(LANDING_ARRAYS), "landing_time")
+        if self.landing_time:
             lt = np.asarray(self.landing_time)
             if lt[0] <= t[-1] or np.any(np.diff(lt) <= 0.0):
                 raise PlanFileError(
@@ -159,9 +141,7 @@ class Plan:
                 raise PlanFileError(
                     f"plan {self.id!r}: its landing command ends {float(lt[-1] - t[0]):g} s "
                     f"after the start, at most {MAX_PLAN_DURATION_S:g} s")
-            if float(np.max(np.abs(np.asarray(self.landing_z_d, dtype=float)))) > MAX_COMMAND_M:
-                raise PlanFileError(
-                    f"plan {self.id!r}: 'landing_z_d' reaches beyond {MAX_COMMAND_M:g} m")
+            self._check_command_bound("landing_z_d")
         if len(self.phase_names) != len(self.phase_start_index):
             raise PlanFileError(
                 f"plan {self.id!r}: {len(self.phase_names)} phase names but "
@@ -176,6 +156,26 @@ class Plan:
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise PlanFileError(f"plan {self.id!r}: '{name}' must be finite, got {value!r}")
+
+    def _check_arrays(self, names: list[str], reference: str) -> None:
+        """Each array in ``names`` has as many samples as ``reference``, all finite."""
+        n = len(getattr(self, reference))
+        for name in names:
+            values = getattr(self, name)
+            if len(values) != n:
+                raise PlanFileError(f"plan {self.id!r}: '{name}' has {len(values)} samples, "
+                                    f"'{reference}' has {n}")
+            if not all(math.isfinite(v) for v in values):
+                raise PlanFileError(f"plan {self.id!r}: '{name}' has a NaN or infinite value")
+
+    def _check_command_bound(self, name: str) -> None:
+        """A command array stays within MAX_COMMAND_M (metres of stroke are no command of
+        this robot)."""
+        values = np.asarray(getattr(self, name), dtype=float)
+        if values.size and float(np.max(np.abs(values))) > MAX_COMMAND_M:
+            raise PlanFileError(f"plan {self.id!r}: '{name}' reaches beyond "
+                                f"{MAX_COMMAND_M:g} m (metres of stroke are no command of "
+                                f"this robot)")
 
     @property
     def duration_s(self) -> float:
