@@ -61,13 +61,13 @@ from terrain_msgs.msg import JumpPlan
 from terrain_msgs.srv import PlanJump
 
 from terrain_jump import topics
+from terrain_jump.parameter_spec import ParameterSpec
 from terrain_jump.planning.outcome import PlanStatus
 from terrain_jump.planning.request import PlanRequest, RequestError, ResolvedRequest
 from terrain_jump.ros import conversions
 from terrain_jump.ros.node import StartupError, SuiteNode, run_node
 from terrain_jump.ros.parameters import PLANNER_PARAMETERS
 from terrain_jump.ros.qos import plan_jump_qos, qos_profile
-from terrain_jump.suite.parameters import ParameterSpec
 
 NODE_NAME = "planner_node"
 

@@ -24,7 +24,8 @@ ROS_PACKAGES = {
     "ament_index_python", "launch", "launch_ros", "rosbag2_py", "unique_identifier_msgs",
 }
 NODE_PACKAGES = {"planner_node", "executor_node", "observer_node", "terrain_bringup"}
-VOCABULARY = {"errors", "resources", "files", "params", "model", "commands", "plan", "topics"}
+VOCABULARY = {"errors", "resources", "files", "params", "parameter_spec", "model", "commands",
+              "plan", "topics"}
 # Which parts of the core each part may import (besides itself and the vocabulary).
 ALLOWED: dict[str, set[str]] = {
     "vocabulary": set(),

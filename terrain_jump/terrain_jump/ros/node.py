@@ -18,7 +18,7 @@ of :class:`ParameterSpec`; this module gives it
   MultiThreadedExecutor, exit codes, SIGINT / SIGTERM handled by the node itself,
   clean shutdown).
 
-The tables themselves are ROS-free data (:mod:`terrain_jump.suite.parameters`), so
+The tables themselves are ROS-free data (:mod:`terrain_jump.parameter_spec`), so
 ``terrain-jump launch`` checks parameter overrides against them without rclpy.
 """
 
@@ -45,12 +45,12 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from terrain_jump.errors import TerrainJumpError
-from terrain_jump.suite.parameters import (
+from terrain_jump.parameter_spec import (
     ParameterDefault,
     ParameterSpecError,
     check_parameter_table,
 )
-from terrain_jump.suite.parameters import ParameterSpec as CoreParameterSpec
+from terrain_jump.parameter_spec import ParameterSpec as CoreParameterSpec
 
 __all__ = [
     "ParameterDefault", "ParameterSpec", "ParameterSpecError", "StartupError", "SuiteNode",
@@ -72,7 +72,7 @@ class StartupError(TerrainJumpError, RuntimeError):
 
 
 class ParameterSpec(CoreParameterSpec):
-    """A :class:`terrain_jump.suite.parameters.ParameterSpec` that knows its ROS
+    """A :class:`terrain_jump.parameter_spec.ParameterSpec` that knows its ROS
     descriptor (the tables themselves are ROS-free, so the launcher reads them too)."""
 
     @property

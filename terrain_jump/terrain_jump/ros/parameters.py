@@ -9,6 +9,7 @@ from :mod:`terrain_jump.planning.request`, their one source.
 
 from __future__ import annotations
 
+from terrain_jump.parameter_spec import ParameterSpec, check_parameter_table
 from terrain_jump.planning.request import (
     DEFAULT_NODES_PER_PHASE,
     DEFAULT_TIME_LIMIT_S,
@@ -17,7 +18,6 @@ from terrain_jump.planning.request import (
     NODES_PER_PHASE_RANGE,
     TIME_LIMIT_RANGE_S,
 )
-from terrain_jump.suite.parameters import ParameterSpec, check_parameter_table
 
 #: The planner node's parameters (planner_node/planner_node/planner_node.py declares
 #: them; params/planner_node.yaml documents them). Ranges are enforced by rclpy.

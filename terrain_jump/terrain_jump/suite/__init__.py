@@ -1,9 +1,6 @@
 """The suite as processes: which nodes a profile starts, and the launcher that runs them.
 
 * :mod:`~terrain_jump.suite.profiles`: launch profiles (``sim``, ``lab``) as plain data;
-* :mod:`~terrain_jump.suite.parameters`: a node's parameter as plain data (the
-  tables: :mod:`terrain_jump.ros.parameters`), and the check of a value the
-  launcher runs on ``--params`` overrides;
 * :mod:`~terrain_jump.suite.launcher`: starts each node as its own process, supervises
   them and stops them all on Ctrl-C (what ``terrain-jump launch`` runs);
 * :mod:`~terrain_jump.suite.workspace`: finds the colcon workspace ``make setup`` built

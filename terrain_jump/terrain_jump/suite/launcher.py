@@ -35,7 +35,7 @@ from typing import IO, Any
 import yaml
 
 from terrain_jump.errors import TerrainJumpError
-from terrain_jump.suite.parameters import ParameterSpec
+from terrain_jump.parameter_spec import ParameterSpec
 from terrain_jump.suite.profiles import NodeSpec, Profile
 
 #: How long nodes get to exit after SIGINT, then after SIGTERM [s].
@@ -123,7 +123,7 @@ def check_params_file(
     """Refuse a ROS params file that is missing, not UTF-8 YAML, not in the
     ``node: ros__parameters: {...}`` shape, or names a node the profile lacks.
 
-    ``tables`` (node name -> its parameter table, :mod:`terrain_jump.suite.parameters`)
+    ``tables`` (node name -> its parameter table, :mod:`terrain_jump.parameter_spec`)
     also checks every value as the node would (rclpy's types and the declared ranges)
     and refuses a key the node does not declare: a value the node refuses must not
     pass here, or the launcher would start a node that dies at once (or, for an

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from terrain_jump.parameter_spec import ParameterSpec, ParameterSpecError
 from terrain_jump.planning.request import (
     MAX_TIME_LIMIT_S,
     PlanRequest,
@@ -16,7 +17,6 @@ from terrain_jump.planning.request import (
 )
 from terrain_jump.ros.parameters import NODE_PARAMETERS, PLANNER_PARAMETERS
 from terrain_jump.suite import launcher
-from terrain_jump.suite.parameters import ParameterSpec, ParameterSpecError
 
 SPECS = {s.name: s for s in PLANNER_PARAMETERS}
 
@@ -61,7 +61,7 @@ def test_every_default_passes_its_own_check() -> None:
 def test_the_repository_params_file_matches_the_table() -> None:
     import yaml
 
-    repo = Path(__file__).resolve().parents[3]
+    repo = Path(__file__).resolve().parents[2]
     data = yaml.safe_load((repo / "params/planner_node.yaml").read_text(encoding="utf-8"))
     values = data["planner_node"]["ros__parameters"]
     assert set(values) == set(SPECS)
