@@ -496,7 +496,8 @@ def plan_landing(step: LandingInput) -> Landing:
     simulated (without the current limit, so a force beyond it shows) through its
     landing; the first that lands once (no bounce) within the force, stroke and rod-foot
     limits is taken, else the one within the limits with the fewest touchdowns and the
-    lowest peak force. The choice is then run to rest. Candidates whose command after
+    lowest peak force. The choice is then run to rest, unless its screen already came
+    to rest (the same run: both start from rest and differ only in when they give up). Candidates whose command after
     the apex would be faster than LANDING_MAX_SPEED_M_PER_S are skipped."""
     params, solution = step.params, step.solution
     t0 = time.perf_counter()
@@ -505,7 +506,8 @@ def plan_landing(step: LandingInput) -> Landing:
     brake = _brake(solution)
     t_pre = max(_pre_landing_time(params, solution), (brake[0] or [apex])[0] + 1e-3)
     touchdowns: dict[float, float | None] = {}
-    best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList]] | None = None
+    best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList],
+                SimulationResult] | None = None
     for index, candidate in enumerate(LANDING_CANDIDATES):
         pre = candidate[0]
         if pre not in touchdowns:  # touchdown with this extension held
@@ -526,16 +528,17 @@ def plan_landing(step: LandingInput) -> Landing:
         inside = max(force, stroke, rod_foot) <= 1.0
         key = (0.0 if inside else 1.0, float(landings), force)
         if best is None or key < best[0]:
-            best = (key, index, samples)
+            best = (key, index, samples, screen)
         if inside and landings == 1:
             break
     if best is None:  # every candidate too fast: hold the apex command (as before)
         empty: FloatList = []
         return Landing(empty, empty, empty, None, 0, math.inf, math.inf, math.inf,
                        time_taken_s=time.perf_counter() - t0)
-    _, index, samples = best
-    whole = simulate(params, _whole_command(solution, samples), rtol=VERIFY_RTOL,
-                     atol=VERIFY_ATOL, saturate_current=False, until="rest")
+    _, index, samples, whole = best
+    if not whole.settled:  # the screen gave up before rest: run the choice to rest
+        whole = simulate(params, _whole_command(solution, samples), rtol=VERIFY_RTOL,
+                         atol=VERIFY_ATOL, saturate_current=False, until="rest")
     landings, force, stroke, rod_foot = _landing_figures(params, whole, apex)
     return Landing(samples[0], samples[1], samples[2], whole, landings, force, stroke,
                    rod_foot, index, time.perf_counter() - t0)
