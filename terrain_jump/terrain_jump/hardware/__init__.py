@@ -1,9 +1,83 @@
-"""Hardware plugins (not written yet: the executor issue).
+"""Hardware plugins: the drive side of the executor (ROS-free).
 
-What goes here: the plugin interface a drive implements (configure, activate,
-write command segments, read state, deactivate, emergency stop), the component
-that owns its lifecycle, the registry of plugins found through the
-``terrain_jump.hardware`` entry-point group, the conformance tests a lab's plugin
-runs, the ``sim`` rig, the ``copley`` driver and the ros2_control bridge.
-ROS-free.
+Modules:
+
+* :mod:`~terrain_jump.hardware.interface`: what a plugin implements
+  (:class:`HardwarePlugin`, shaped like ros2_control's hardware component) and the
+  values it returns (statuses, PVT :class:`Segment`, :class:`BufferStatus`, ...);
+* :mod:`~terrain_jump.hardware.component`: :class:`HardwareComponent`, which owns a
+  plugin's lifecycle state machine, serialises its calls, times them and runs the
+  watchdog;
+* :mod:`~terrain_jump.hardware.registry`: plugins found by name through the
+  ``terrain_jump.hardware`` entry-point group;
+* :mod:`~terrain_jump.hardware.loopback`: ``loopback``, the mock drive (a real-time
+  PVT buffer, no physics).
+
+Still to come here: the conformance tests a lab's plugin runs, the ``sim`` rig, the
+``copley`` driver and the ros2_control bridge.
+
+Errors: :class:`HardwareError` and its subclasses (:class:`UnknownPluginError`,
+:class:`PluginLoadError`, :class:`PluginCallError`).
 """
+
+from terrain_jump.hardware.component import (
+    HardwareComponent,
+    PluginCallError,
+    TimingStats,
+    TransitionResult,
+)
+from terrain_jump.hardware.interface import (
+    ActuatorState,
+    BufferStatus,
+    CallbackReturn,
+    CameraSamples,
+    CameraSource,
+    HardwareError,
+    HardwarePlugin,
+    LifecycleState,
+    LinkCheck,
+    PluginConfig,
+    ReadResult,
+    Result,
+    ReturnType,
+    Segment,
+    SegmentSchedule,
+    SegmentTiming,
+    WriteResult,
+)
+from terrain_jump.hardware.registry import (
+    ENTRY_POINT_GROUP,
+    PluginLoadError,
+    UnknownPluginError,
+    installed_plugins,
+    load_plugin_class,
+)
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "ActuatorState",
+    "BufferStatus",
+    "CallbackReturn",
+    "CameraSamples",
+    "CameraSource",
+    "HardwareComponent",
+    "HardwareError",
+    "HardwarePlugin",
+    "LifecycleState",
+    "LinkCheck",
+    "PluginCallError",
+    "PluginConfig",
+    "PluginLoadError",
+    "ReadResult",
+    "Result",
+    "ReturnType",
+    "Segment",
+    "SegmentSchedule",
+    "SegmentTiming",
+    "TimingStats",
+    "TransitionResult",
+    "UnknownPluginError",
+    "WriteResult",
+    "installed_plugins",
+    "load_plugin_class",
+]
