@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import multiprocessing
 import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from terrain_jump.cli.args import int_in_range
+from terrain_jump.cli.args import int_in_range, positive_float
 from terrain_jump.cli.exits import report_error
 from terrain_jump.planning import nlp
 from terrain_jump.planning.request import NODES_PER_PHASE_RANGE
 
 
 def add_parser(subparsers: Any) -> None:
-    """Register ``bench plan``."""
+    """Register ``bench plan`` and ``bench stream``."""
     bench = subparsers.add_parser(
         "bench", help="benchmarks (planner speed and objectives)",
         description="Benchmarks. Times are medians over repeats on this machine; compare "
@@ -47,8 +51,31 @@ def add_parser(subparsers: Any) -> None:
                       help="directory with robot.yaml and terrains/")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
     plan.set_defaults(func=run_bench_plan)
+    stream = sub.add_parser(
+        "stream", help="segment streaming on a real-time rig while the planner solves cold",
+        description="Streams a whole jump (planned first) through the executor on a "
+        "real-time plugin (sim at its default 3000 Hz when installed, else loopback) while "
+        "another process runs cold solves of the planner, then an ideal sleep-until-deadline "
+        "loop for as long under the same load. Prints the share of late segments, the "
+        "buffer's minimum fill and the host lateness (p50/p99/max) of both loops with their "
+        "ratio, medians over the repeats.",
+    )
+    stream.add_argument("--plugin", default=None, metavar="NAME",
+                        help="hardware plugin (default: sim if installed, else loopback)")
+    stream.add_argument("--terrain", default="poppy_seeds", metavar="NAME",
+                        help="terrain of the jump (default poppy_seeds)")
+    stream.add_argument("--height", type=positive_float, default=0.06, metavar="METRES",
+                        help="target apex height of the jump [m] (default 0.06)")
+    stream.add_argument("--repeats", type=int_in_range(1, 100), default=3, metavar="R",
+                        help="jumps streamed for the medians (default 3)")
+    stream.add_argument("--no-load", action="store_true",
+                        help="no background cold solves (the idle machine's figures)")
+    stream.add_argument("--params-dir", type=Path, default=None, metavar="DIR",
+                        help="directory with robot.yaml and terrains/")
+    stream.add_argument("--json", action="store_true", help="print one JSON object")
+    stream.set_defaults(func=run_bench_stream)
     bench.set_defaults(func=lambda args: report_error(
-        "terrain-jump bench", "give a BENCHMARK: plan (`terrain-jump bench --help`)"))
+        "terrain-jump bench", "give a BENCHMARK: plan or stream (`terrain-jump bench --help`)"))
 
 
 def run_bench_plan(args: argparse.Namespace) -> int:
@@ -88,4 +115,76 @@ def run_bench_plan(args: argparse.Namespace) -> int:
         print(json.dumps(result, indent=1))
     else:
         print(plan_bench.format_table(result))
+    return 0
+
+
+def _cold_solves(terrain: str, params_dir: str | None, stop: Any) -> None:
+    """The background load (in its own process): cold solves, one after another, until
+    ``stop`` is set. Targets cycle so that nothing is reused between solves."""
+    from terrain_jump.params import load_model_params
+    from terrain_jump.planning.planner import plan_jump
+
+    params = load_model_params(terrain, params_dir)
+    targets = (0.04, 0.05, 0.07, 0.08)
+    k = 0
+    while not stop.is_set():
+        plan_jump(params, targets[k % len(targets)], should_stop=stop.is_set)
+        k += 1
+
+
+@contextlib.contextmanager
+def _cold_solve_load(terrain: str, params_dir: Path | None) -> Iterator[object]:
+    """A process running cold solves for as long as the block runs."""
+    context = multiprocessing.get_context("spawn")
+    stop = context.Event()
+    worker = context.Process(target=_cold_solves, daemon=True,
+                             args=(terrain, None if params_dir is None else str(params_dir), stop))
+    worker.start()
+    try:
+        time.sleep(1.0)  # let it get past its imports and into IPOPT
+        yield worker
+    finally:
+        stop.set()
+        worker.join(timeout=30.0)
+        if worker.is_alive():
+            worker.terminate()
+            worker.join(timeout=5.0)
+
+
+def run_bench_stream(args: argparse.Namespace) -> int:
+    """Run the streaming benchmark."""
+    from terrain_jump.errors import TerrainJumpError
+    from terrain_jump.execution import bench as stream_bench
+    from terrain_jump.hardware.registry import installed_plugins
+    from terrain_jump.params import load_model_params
+    from terrain_jump.planning.planner import plan_jump
+
+    where = "terrain-jump bench stream"
+    if args.plugin is not None and args.plugin not in installed_plugins():
+        return report_error(where, f"no hardware plugin named {args.plugin!r}; installed: "
+                            f"{', '.join(installed_plugins()) or 'none'}")
+    try:
+        params = load_model_params(args.terrain, args.params_dir)
+    except TerrainJumpError as exc:
+        return report_error(where, str(exc))
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    progress(f"planning {args.height * 1e3:.0f} mm on {args.terrain} ...")
+    outcome = plan_jump(params, args.height)
+    if outcome.plan is None:
+        return report_error(where, f"no plan to stream: {outcome.message}")
+    load = None if args.no_load else (lambda: _cold_solve_load(args.terrain, args.params_dir))
+    try:
+        result = stream_bench.run(
+            outcome.plan, params, plugin=args.plugin, repeats=args.repeats, load=load,
+            load_name="none" if args.no_load else "cold solves in another process",
+            progress=progress)
+    except TerrainJumpError as exc:
+        return report_error(where, str(exc))
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(stream_bench.format_table(result))
     return 0

@@ -1,0 +1,188 @@
+"""The streaming benchmark (``terrain-jump bench stream``): is the drive's buffer kept ahead?
+
+Each repeat streams a whole jump through the executor on a real-time plugin
+(``sim`` at its default 3000 Hz servo rate when it is installed, else
+``loopback``) while a background load runs (the CLI passes a cold solve of the
+planner in another process), then runs an ideal loop that does nothing but
+sleep until the same deadlines for as long, under the same load. The table
+gives medians over the repeats: the share of segments that reached the drive
+after it needed them, the buffer's minimum fill, and the host's lateness
+(wake-up minus deadline, p50/p99/max) of both loops with their ratio.
+
+Goals (the executor issue): no segment late enough to drain the buffer (none
+late at all), and the buffer never below a quarter full.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import statistics
+import time
+from collections.abc import Callable, Mapping
+from contextlib import AbstractContextManager
+from typing import Any
+
+import numpy as np
+
+from terrain_jump.execution.executor import Executor
+from terrain_jump.execution.outcome import ExecutionError
+from terrain_jump.execution.streamer import poll_period
+from terrain_jump.hardware.component import HardwareComponent
+from terrain_jump.hardware.interface import HardwareError
+from terrain_jump.hardware.registry import installed_plugins, load_plugin_class
+from terrain_jump.params import ModelParams
+from terrain_jump.plan import Plan
+
+PREFERRED_PLUGINS = ("sim", "loopback")
+Load = Callable[[], AbstractContextManager[object]]
+
+
+class BenchError(ExecutionError):
+    """The benchmark cannot run (no plugin, the component does not start, a jump fails)."""
+
+
+def default_plugin() -> str:
+    """``sim`` when it is installed and loads, else ``loopback``."""
+    for name in PREFERRED_PLUGINS:
+        if name in installed_plugins():
+            try:
+                load_plugin_class(name)
+            except HardwareError:
+                continue
+            return name
+    raise BenchError(f"neither of {', '.join(PREFERRED_PLUGINS)} is installed")
+
+
+def ideal_loop(duration_s: float, period_s: float) -> dict[str, float]:
+    """Lateness of a loop that only sleeps until deadlines ``period_s`` apart."""
+    lateness = []
+    start = time.monotonic()
+    deadline = start + period_s
+    while deadline - start <= duration_s:
+        now = time.monotonic()
+        if deadline > now:
+            time.sleep(deadline - now)
+        woke = time.monotonic()
+        lateness.append(max(woke - deadline, 0.0))
+        deadline += period_s * max(1, int(np.ceil((woke - deadline) / period_s)))
+    values = np.asarray(lateness or [0.0])
+    return {"lateness_p50_s": float(np.percentile(values, 50)),
+            "lateness_p99_s": float(np.percentile(values, 99)),
+            "max_lateness_s": float(values.max()), "wakeups": len(lateness)}
+
+
+def run(plan: Plan, model: ModelParams, *, plugin: str | None = None,
+        parameters: Mapping[str, object] | None = None, repeats: int = 3,
+        load: Load | None = None, load_name: str = "none",
+        progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Stream ``plan`` ``repeats`` times under ``load``; the figures and their medians."""
+    name = plugin or default_plugin()
+    component = HardwareComponent(name)
+    started = component.configure(model, plan.terrain, dict(parameters or {}))
+    if started.ok:
+        started = component.activate()
+    if not started.ok:
+        component.shutdown()
+        raise BenchError(f"the {name} plugin does not start: {started.message}")
+    executor = Executor(component)
+    runs: list[dict[str, Any]] = []
+    try:
+        with (load() if load is not None else contextlib.nullcontext()):
+            for k in range(repeats):
+                result = executor.execute(plan)
+                if not result.success:
+                    raise BenchError(f"repeat {k + 1}: the jump did not succeed: "
+                                     f"{result.message}")
+                period = poll_period(result.buffer_depth, result.segment_duration_s)
+                ideal = ideal_loop(result.duration_s, period)
+                runs.append({
+                    "stream": {
+                        "late_share": result.late_segments / max(result.segments_sent, 1),
+                        "late_segments": result.late_segments,
+                        "missed_segments": result.missed_segments,
+                        "min_buffer_fill": result.min_buffer_fill,
+                        "underruns": result.underruns,
+                        "lateness_p50_s": result.lateness_p50_s,
+                        "lateness_p99_s": result.lateness_p99_s,
+                        "max_lateness_s": result.max_lateness_s,
+                    },
+                    "ideal": ideal,
+                    "segments": result.segments_sent, "buffer_depth": result.buffer_depth,
+                    "segment_duration_s": result.segment_duration_s,
+                    "poll_period_s": period, "duration_s": result.duration_s,
+                })
+                if progress is not None:
+                    progress(f"repeat {k + 1}/{repeats}: {result.segments_sent} segments, "
+                             f"{result.late_segments} late, min fill {result.min_buffer_fill}"
+                             f"/{result.buffer_depth}, max lateness "
+                             f"{result.max_lateness_s * 1e3:.2f} ms (ideal "
+                             f"{ideal['max_lateness_s'] * 1e3:.2f} ms)")
+    finally:
+        component.shutdown()
+    return _summary(name, plan, load_name, runs)
+
+
+def _median(runs: list[dict[str, Any]], loop: str, key: str) -> float:
+    return float(statistics.median(r[loop][key] for r in runs))
+
+
+def _summary(plugin: str, plan: Plan, load_name: str,
+             runs: list[dict[str, Any]]) -> dict[str, Any]:
+    first = runs[0]
+    stream = {key: _median(runs, "stream", key) for key in first["stream"]}
+    ideal = {key: _median(runs, "ideal", key) for key in
+             ("lateness_p50_s", "lateness_p99_s", "max_lateness_s")}
+    ratio = {key: (stream[key] / ideal[key] if ideal[key] > 0 else None) for key in ideal}
+    depth = int(first["buffer_depth"])
+    worst_fill = min(r["stream"]["min_buffer_fill"] for r in runs)
+    return {
+        "plugin": plugin, "plan_id": plan.id, "load": load_name, "repeats": len(runs),
+        "segments": first["segments"], "buffer_depth": depth,
+        "segment_duration_s": first["segment_duration_s"],
+        "poll_period_s": first["poll_period_s"],
+        "stream": stream, "ideal": ideal, "ratio": ratio,
+        "goals": {
+            "no_late_segment": all(r["stream"]["late_segments"] == 0 for r in runs),
+            "buffer_above_quarter": worst_fill >= depth / 4,
+            "worst_min_buffer_fill": worst_fill,
+        },
+        "runs": runs,
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The benchmark as a text table."""
+    s, i, r = result["stream"], result["ideal"], result["ratio"]
+
+    def ms(value: float | None) -> str:
+        return "-" if value is None else f"{value * 1e3:.3f}"
+
+    def x(value: float | None) -> str:
+        return "-" if value is None else f"{value:.2f}x"
+
+    lines = [
+        f"stream benchmark: plugin {result['plugin']}, plan {result['plan_id']}, "
+        f"{result['segments']} segments of {result['segment_duration_s'] * 1e3:g} ms, "
+        f"buffer {result['buffer_depth']} slots, poll every "
+        f"{result['poll_period_s'] * 1e3:g} ms, load: {result['load']}, "
+        f"median of {result['repeats']}",
+        "",
+        f"{'figure':<28} {'streamer':>12} {'ideal loop':>12} {'ratio':>8}",
+        f"{'late segments (share)':<28} {s['late_share']:>12.2%} {'-':>12} {'-':>8}",
+        f"{'missed segments':<28} {s['missed_segments']:>12.0f} {'-':>12} {'-':>8}",
+        f"{'drive underruns':<28} {s['underruns']:>12.0f} {'-':>12} {'-':>8}",
+        f"{'buffer min fill (slots)':<28} {s['min_buffer_fill']:>12.0f} {'-':>12} {'-':>8}",
+    ]
+    for key, label in (("lateness_p50_s", "host lateness p50 [ms]"),
+                       ("lateness_p99_s", "host lateness p99 [ms]"),
+                       ("max_lateness_s", "host lateness max [ms]")):
+        lines.append(f"{label:<28} {ms(s[key]):>12} {ms(i[key]):>12} {x(r[key]):>8}")
+    g = result["goals"]
+    lines += [
+        "",
+        f"goal: no segment late ........... {'met' if g['no_late_segment'] else 'MISSED'}",
+        f"goal: buffer >= 1/4 full ........ "
+        f"{'met' if g['buffer_above_quarter'] else 'MISSED'} (worst min fill "
+        f"{g['worst_min_buffer_fill']} of {result['buffer_depth']})",
+    ]
+    return "\n".join(lines)
