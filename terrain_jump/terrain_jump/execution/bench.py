@@ -34,6 +34,7 @@ from terrain_jump.params import ModelParams
 from terrain_jump.plan import Plan
 
 PREFERRED_PLUGINS = ("sim", "loopback")
+SERVO_RATE_HZ = 3000.0
 Load = Callable[[], AbstractContextManager[object]]
 
 
@@ -51,6 +52,19 @@ def default_plugin() -> str:
                 continue
             return name
     raise BenchError(f"neither of {', '.join(PREFERRED_PLUGINS)} is installed")
+
+
+def bench_parameters(plugin: str) -> dict[str, object]:
+    """The benchmark's setting of a plugin: real-time pacing, and a 3000 Hz servo rate (the
+    classic Accelnet's) when the plugin has one; each only when the plugin declares it."""
+    wanted: dict[str, float | bool] = {"realtime": True, "servo_rate_hz": SERVO_RATE_HZ}
+    chosen: dict[str, object] = {}
+    for spec in load_plugin_class(plugin).PARAMETERS:
+        if spec.name in wanted:
+            value = wanted[spec.name]
+            # the declared type (an integer rate stays an integer)
+            chosen[spec.name] = type(spec.default)(value)
+    return chosen
 
 
 def ideal_loop(duration_s: float, period_s: float) -> dict[str, float]:
@@ -77,8 +91,9 @@ def run(plan: Plan, model: ModelParams, *, plugin: str | None = None,
         progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Stream ``plan`` ``repeats`` times under ``load``; the figures and their medians."""
     name = plugin or default_plugin()
+    chosen = {**bench_parameters(name), **dict(parameters or {})}
     component = HardwareComponent(name)
-    started = component.configure(model, plan.terrain, dict(parameters or {}))
+    started = component.configure(model, plan.terrain, chosen)
     if started.ok:
         started = component.activate()
     if not started.ok:
@@ -119,7 +134,9 @@ def run(plan: Plan, model: ModelParams, *, plugin: str | None = None,
                              f"{ideal['max_lateness_s'] * 1e3:.2f} ms)")
     finally:
         component.shutdown()
-    return _summary(name, plan, load_name, runs)
+    summary = _summary(name, plan, load_name, runs)
+    summary["parameters"] = {k: v for k, v in chosen.items()}
+    return summary
 
 
 def _median(runs: list[dict[str, Any]], loop: str, key: str) -> float:
@@ -166,6 +183,8 @@ def format_table(result: dict[str, Any]) -> str:
         f"buffer {result['buffer_depth']} slots, poll every "
         f"{result['poll_period_s'] * 1e3:g} ms, load: {result['load']}, "
         f"median of {result['repeats']}",
+        "plugin parameters: " + (", ".join(f"{k}={v}" for k, v in
+                                           result.get("parameters", {}).items()) or "defaults"),
         "",
         f"{'figure':<28} {'streamer':>12} {'ideal loop':>12} {'ratio':>8}",
         f"{'late segments (share)':<28} {s['late_share']:>12.2%} {'-':>12} {'-':>8}",

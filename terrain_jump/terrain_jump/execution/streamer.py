@@ -15,8 +15,12 @@ figures, so a drive consuming in real time and one running as fast as points
 arrive (which waits, and never underruns) are judged alike. A point is *missed*
 when it was never delivered (the motion stopped first).
 
-Any ERROR from the plugin, a stalled call (the component's watchdog) or the
-cancel event ends the loop with an emergency stop.
+Any status but OK from the plugin (ERROR, or DEACTIVATE: the drive asks to be
+deactivated), a stalled call (the component's watchdog) or the cancel event ends the
+loop with an emergency stop.
+
+A drive that consumes points as fast as they arrive holds none: its minimum fill is
+0 and the loop does not wait between passes while the drive keeps up.
 """
 
 from __future__ import annotations
@@ -142,8 +146,12 @@ class Streamer:
                 ended = True
                 # the drive holds at most a buffer's worth of points from now on
                 end_by = time.monotonic() + run.depth * schedule.segment_duration_s + END_GRACE_S
-            after = c.buffer_status()
-            self._observe(run, after, total)
+            # a second status only when something changed since the first (a serial
+            # drive pays a round trip per query)
+            after = c.buffer_status() if run.last_accepted or ended else status
+            problem = self._observe(run, after, total)
+            if problem:
+                return self._stop(run, *self._fault(problem), schedule, plan_id)
             if ended and after.motion_done:
                 return self._finish(run, after, schedule, plan_id)
             if time.monotonic() > end_by:
@@ -175,19 +183,21 @@ class Streamer:
             return None
         batch = run.segments[run.sent:run.sent + free]
         result = self.component.write(batch)
-        if not result.ok:
-            return self._fault(f"write failed: {result.message}")
+        if not result.ok:  # ERROR, or DEACTIVATE: the drive asks to stop
+            return self._fault(f"write failed ({result.status.value}): {result.message}")
         if run.dry and run.motion_start:
             run.late += result.accepted
         run.sent += result.accepted
         run.last_accepted = result.accepted
         return None
 
-    def _observe(self, run: _Run, status: BufferStatus, total: int) -> None:
-        """Read the drive's state; hand on states and feedback."""
+    def _observe(self, run: _Run, status: BufferStatus, total: int) -> str:
+        """Read the drive's state; hand on states and feedback. Why the read failed, or ""."""
         read = self.component.read()
-        if not read.ok or read.state is None:
-            return
+        if not read.ok:
+            return f"read failed ({read.status.value}): {read.message}"
+        if read.state is None:
+            return ""
         state = read.state
         run.states.append(state)
         if self.on_states is not None and len(run.states) >= STATE_BATCH:
@@ -199,6 +209,7 @@ class Streamer:
                 elapsed_s=time.monotonic() - run.motion_start,
                 commanded_position_m=state.commanded_position_m,
                 measured_position_m=state.position_m, segments_sent=run.sent))
+        return ""
 
     def _fault(self, message: str) -> tuple[ExecutionStatus, str]:
         """A stalled component is the watchdog's doing; anything else a plugin error."""

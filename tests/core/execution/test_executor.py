@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import pytest
 
@@ -23,7 +23,10 @@ from terrain_jump.hardware.interface import (
     HardwarePlugin,
     LifecycleState,
     LinkCheck,
+    ReturnType,
+    Segment,
     SegmentSchedule,
+    WriteResult,
 )
 from terrain_jump.hardware.loopback import LoopbackDrive
 from terrain_jump.plan import Plan
@@ -226,3 +229,19 @@ def test_an_inactive_component_moves_nothing(loopback: HardwareComponent) -> Non
     assert loopback.deactivate().ok
     result = Executor(loopback).execute(short_plan(model()))
     assert result.status is ExecutionStatus.NOT_READY and drive(loopback).received == []
+
+
+def test_a_drive_asking_to_be_deactivated_stops_the_jump(request: pytest.FixtureRequest) -> None:
+    class Faulting(LoopbackDrive):
+        def write(self, segments: Sequence[Segment]) -> WriteResult:
+            if len(self.received) >= 40:
+                return WriteResult(ReturnType.DEACTIVATE, "drive fault: following error")
+            return super().write(segments)
+
+    c = component(Faulting)
+    request.addfinalizer(c.shutdown)
+    result = Executor(c).execute(short_plan(model()))
+    assert result.status is ExecutionStatus.PLUGIN_ERROR
+    assert "deactivate" in result.message and "following error" in result.message
+    state = c.read().state
+    assert state is not None and not state.in_motion
