@@ -55,10 +55,10 @@ def add_parser(subparsers: Any) -> None:
         "stream", help="segment streaming on a real-time rig while the planner solves cold",
         description="Streams a whole jump (planned first) through the executor on a "
         "real-time plugin (sim at its default 3000 Hz when installed, else loopback) while "
-        "another process runs cold solves of the planner, then an ideal sleep-until-deadline "
-        "loop for as long under the same load. Prints the share of late segments, the "
-        "buffer's minimum fill and the host lateness (p50/p99/max) of both loops with their "
-        "ratio, medians over the repeats.",
+        "another process runs cold solves of the planner, with an ideal sleep-until-deadline "
+        "loop beside it on its own thread (same load, same moment). Prints the share of late "
+        "segments, the buffer's minimum fill and the host lateness (p50/p99/max) of both "
+        "loops with their ratio, medians over the repeats.",
     )
     stream.add_argument("--plugin", default=None, metavar="NAME",
                         help="hardware plugin (default: sim if installed, else loopback)")

@@ -1,10 +1,11 @@
 """The streaming benchmark (``terrain-jump bench stream``): is the drive's buffer kept ahead?
 
 Each repeat streams a whole jump through the executor on a real-time plugin
-(``sim`` at its default 3000 Hz servo rate when it is installed, else
-``loopback``) while a background load runs (the CLI passes a cold solve of the
-planner in another process), then runs an ideal loop that does nothing but
-sleep until the same deadlines for as long, under the same load. The table
+(``sim`` at a 3000 Hz servo rate when it is installed, else ``loopback``) while
+a background load runs (the CLI passes cold solves of the planner in another
+process) and, beside it on its own thread, an ideal loop that does nothing but
+sleep until the same deadlines for as long: the same load, the same in-process
+plugin threads, the same moment, so the ratio is the streamer's own cost. The table
 gives medians over the repeats: the share of segments that reached the drive
 after it needed them, the buffer's minimum fill, and the host's lateness
 (wake-up minus deadline, p50/p99/max) of both loops with their ratio.
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import statistics
+import threading
 import time
 from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager
@@ -103,13 +105,24 @@ def run(plan: Plan, model: ModelParams, *, plugin: str | None = None,
     runs: list[dict[str, Any]] = []
     try:
         with (load() if load is not None else contextlib.nullcontext()):
+            prepared = executor.prepare(plan)
+            period = poll_period(component.buffer_status().depth,
+                                 prepared.schedule.segment_duration_s)
             for k in range(repeats):
+                # The ideal loop runs beside the stream, on its own thread: the same load,
+                # the same in-process plugin threads, the same moment.
+                box: list[dict[str, float]] = []
+                beside = threading.Thread(
+                    target=lambda out=box: out.append(ideal_loop(prepared.schedule.duration_s,
+                                                                 period)),
+                    daemon=True, name="ideal-loop")
+                beside.start()
                 result = executor.execute(plan)
+                beside.join()
                 if not result.success:
                     raise BenchError(f"repeat {k + 1}: the jump did not succeed: "
                                      f"{result.message}")
-                period = poll_period(result.buffer_depth, result.segment_duration_s)
-                ideal = ideal_loop(result.duration_s, period)
+                ideal = box[0]
                 runs.append({
                     "stream": {
                         "late_share": result.late_segments / max(result.segments_sent, 1),

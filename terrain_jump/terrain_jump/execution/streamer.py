@@ -199,6 +199,8 @@ class Streamer:
         if read.state is None:
             return ""
         state = read.state
+        if state.fault:  # a latched drive fault (an underrun on a Copley drive, say)
+            return f"the drive reports a fault: {state.fault}"
         run.states.append(state)
         if self.on_states is not None and len(run.states) >= STATE_BATCH:
             self.on_states(run.states)

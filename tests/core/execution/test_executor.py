@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import threading
 from collections.abc import Iterator, Sequence
@@ -23,6 +24,7 @@ from terrain_jump.hardware.interface import (
     HardwarePlugin,
     LifecycleState,
     LinkCheck,
+    ReadResult,
     ReturnType,
     Segment,
     SegmentSchedule,
@@ -245,3 +247,20 @@ def test_a_drive_asking_to_be_deactivated_stops_the_jump(request: pytest.Fixture
     assert "deactivate" in result.message and "following error" in result.message
     state = c.read().state
     assert state is not None and not state.in_motion
+
+
+def test_a_fault_the_drive_reports_stops_the_jump(request: pytest.FixtureRequest) -> None:
+    class Latching(LoopbackDrive):
+        def read(self) -> ReadResult:
+            result = super().read()
+            if len(self.received) >= 40 and result.state is not None:
+                return ReadResult(ReturnType.OK, state=dataclasses.replace(
+                    result.state, fault="following error"))
+            return result
+
+    c = component(Latching)
+    request.addfinalizer(c.shutdown)
+    result = Executor(c).execute(short_plan(model()))
+    assert result.status is ExecutionStatus.PLUGIN_ERROR
+    assert "reports a fault: following error" in result.message
+    assert result.missed_segments > 0
