@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from terrain_jump.cli.args import int_in_range, positive_float
-from terrain_jump.cli.exits import report_error
+from terrain_jump.cli.exits import EXIT_FAILED, report_error
 from terrain_jump.planning import nlp
 from terrain_jump.planning.request import NODES_PER_PHASE_RANGE
 
@@ -152,7 +152,7 @@ def _cold_solve_load(terrain: str, params_dir: Path | None) -> Iterator[object]:
 
 
 def run_bench_stream(args: argparse.Namespace) -> int:
-    """Run the streaming benchmark."""
+    """Run the streaming benchmark (exit 1 when a jump did not succeed)."""
     from terrain_jump.errors import TerrainJumpError
     from terrain_jump.execution import bench as stream_bench
     from terrain_jump.hardware.registry import installed_plugins
@@ -181,10 +181,10 @@ def run_bench_stream(args: argparse.Namespace) -> int:
             outcome.plan, params, plugin=args.plugin, repeats=args.repeats, load=load,
             load_name="none" if args.no_load else "cold solves in another process",
             progress=progress)
-    except TerrainJumpError as exc:
-        return report_error(where, str(exc))
+    except stream_bench.BenchError as exc:  # the plugin does not start: a failed job
+        return report_error(where, str(exc), EXIT_FAILED)
     if args.json:
         print(json.dumps(result, indent=1))
     else:
         print(stream_bench.format_table(result))
-    return 0
+    return EXIT_FAILED if result["failed_repeats"] else 0

@@ -41,7 +41,7 @@ Load = Callable[[], AbstractContextManager[object]]
 
 
 class BenchError(ExecutionError):
-    """The benchmark cannot run (no plugin, the component does not start, a jump fails)."""
+    """The benchmark cannot run (no plugin, or the component does not start)."""
 
 
 def default_plugin() -> str:
@@ -119,11 +119,9 @@ def run(plan: Plan, model: ModelParams, *, plugin: str | None = None,
                 beside.start()
                 result = executor.execute(plan)
                 beside.join()
-                if not result.success:
-                    raise BenchError(f"repeat {k + 1}: the jump did not succeed: "
-                                     f"{result.message}")
                 ideal = box[0]
                 runs.append({
+                    "status": result.status.value, "message": result.message,
                     "stream": {
                         "late_share": result.late_segments / max(result.segments_sent, 1),
                         "late_segments": result.late_segments,
@@ -140,7 +138,8 @@ def run(plan: Plan, model: ModelParams, *, plugin: str | None = None,
                     "poll_period_s": period, "duration_s": result.duration_s,
                 })
                 if progress is not None:
-                    progress(f"repeat {k + 1}/{repeats}: {result.segments_sent} segments, "
+                    progress(f"repeat {k + 1}/{repeats}: {result.status.value}, "
+                             f"{result.segments_sent} segments, "
                              f"{result.late_segments} late, min fill {result.min_buffer_fill}"
                              f"/{result.buffer_depth}, max lateness "
                              f"{result.max_lateness_s * 1e3:.2f} ms (ideal "
@@ -171,7 +170,10 @@ def _summary(plugin: str, plan: Plan, load_name: str,
         "segment_duration_s": first["segment_duration_s"],
         "poll_period_s": first["poll_period_s"],
         "stream": stream, "ideal": ideal, "ratio": ratio,
+        "failed_repeats": sum(r["status"] != "succeeded" for r in runs),
+        "failures": [r["message"] for r in runs if r["status"] != "succeeded"],
         "goals": {
+            "every_jump_succeeded": all(r["status"] == "succeeded" for r in runs),
             "no_late_segment": all(r["stream"]["late_segments"] == 0 for r in runs),
             "buffer_above_quarter": worst_fill >= depth / 4,
             "worst_min_buffer_fill": worst_fill,
@@ -212,6 +214,8 @@ def format_table(result: dict[str, Any]) -> str:
     g = result["goals"]
     lines += [
         "",
+        f"jumps that did not succeed ...... {result['failed_repeats']} of {result['repeats']}",
+        *(f"  {message}" for message in result["failures"]),
         f"goal: no segment late ........... {'met' if g['no_late_segment'] else 'MISSED'}",
         f"goal: buffer >= 1/4 full ........ "
         f"{'met' if g['buffer_above_quarter'] else 'MISSED'} (worst min fill "

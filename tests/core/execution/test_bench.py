@@ -28,7 +28,8 @@ def test_the_benchmark_streams_each_repeat_and_compares_with_the_ideal_loop() ->
     assert events == ["start", "stop"]  # one load around all the repeats
     assert result["plugin"] == "loopback" and result["repeats"] == len(result["runs"]) == 3
     assert result["segments"] == 76 and result["buffer_depth"] == 32
-    assert result["stream"]["missed_segments"] == 0
+    assert result["stream"]["missed_segments"] == 0 and result["failed_repeats"] == 0
+    assert result["goals"]["every_jump_succeeded"]
     for run in result["runs"]:
         assert run["ideal"]["wakeups"] >= 1
     assert set(result["ratio"]) == {"lateness_p50_s", "lateness_p99_s", "max_lateness_s"}
