@@ -246,3 +246,37 @@ def test_shipped_plugins_are_hardware_plugins() -> None:
     for name in installed_plugins():
         if name in {"loopback", "sim"}:
             assert issubclass(load_plugin_class(name), HardwarePlugin)
+
+
+def test_stats_count_every_call_and_loopback_is_no_camera(active: HardwareComponent) -> None:
+    for _ in range(7):
+        assert active.read().ok
+    stats = active.stats()["read"]
+    assert stats.count == 7 and 0.0 <= stats.p50_s <= stats.p99_s <= stats.max_s
+    assert active.camera() is None
+
+
+def test_a_camera_plugin_is_handed_out() -> None:
+    from terrain_jump.hardware.interface import CameraSamples
+
+    class WithCamera(LoopbackDrive):
+        def take_camera_samples(self) -> CameraSamples:
+            return CameraSamples(time_s=[0.0], rod_height_m=[0.001])
+
+    component = HardwareComponent("camera", plugin_class=WithCamera)
+    assert component.configure(model(), "poppy_seeds").ok
+    camera = component.camera()
+    assert camera is not None and list(camera.take_camera_samples().rod_height_m) == [0.001]
+    component.shutdown()
+
+
+def test_shutdown_from_active_finalizes_and_refuses_everything_after() -> None:
+    component = HardwareComponent("loopback")
+    assert component.configure(model(), "poppy_seeds").ok and component.activate().ok
+    plugin = component.plugin
+    assert isinstance(plugin, LoopbackDrive)
+    assert component.shutdown().ok and component.state is LifecycleState.FINALIZED
+    assert not plugin.enabled and not plugin.configured
+    assert component.activate().status is CallbackReturn.FAILURE
+    assert component.read().status is ReturnType.ERROR
+    assert component.shutdown().status is CallbackReturn.FAILURE
