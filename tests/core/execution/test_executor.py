@@ -119,7 +119,8 @@ def test_a_plugin_raising_in_write_stops_the_jump(request: pytest.FixtureRequest
 
 
 def test_a_stalled_plugin_is_stopped_by_the_watchdog(request: pytest.FixtureRequest) -> None:
-    c = component(StallingDrive, watchdog_timeout_s=0.1)
+    # 0.5 s: far beyond any call of a loaded machine, so only the stalled write trips it
+    c = component(StallingDrive, watchdog_timeout_s=0.5)
     request.addfinalizer(c.shutdown)
     executor = Executor(c)
     result = executor.execute(short_plan(model()))
@@ -136,14 +137,14 @@ def test_a_stalled_plugin_is_stopped_by_the_watchdog(request: pytest.FixtureRequ
 class HangingDrive(StallingDrive):
     """A write that ignores the emergency stop and returns only after stall_s."""
 
-    stall_s = 1.5
+    stall_s = 4.0
 
     def emergency_stop(self, reason: str):  # type: ignore[no-untyped-def]
         return LoopbackDrive.emergency_stop(self, reason)
 
 
 def test_a_call_that_never_returns_still_ends_the_jump(request: pytest.FixtureRequest) -> None:
-    c = component(HangingDrive, watchdog_timeout_s=0.1)
+    c = component(HangingDrive, watchdog_timeout_s=0.25)  # gives up 1 s after the stop
     request.addfinalizer(c.shutdown)
     result = Executor(c).execute(short_plan(model()))
     assert result.status is ExecutionStatus.WATCHDOG

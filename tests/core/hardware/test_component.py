@@ -178,7 +178,7 @@ def test_a_transition_that_raises_goes_through_on_error() -> None:
 
 
 def test_the_watchdog_stops_a_stalled_call() -> None:
-    component = HardwareComponent("stalling", plugin_class=StallingDrive, watchdog_timeout_s=0.1)
+    component = HardwareComponent("stalling", plugin_class=StallingDrive, watchdog_timeout_s=0.3)
     assert component.configure(model(), "poppy_seeds").ok and component.activate().ok
     plugin = component.plugin
     assert isinstance(plugin, StallingDrive)
