@@ -1,6 +1,19 @@
-"""Observation (not written yet: the observer issue).
+"""Observation: what the camera saw of a jump (ROS-free; ``observer_node`` is its ROS face).
 
-What goes here: the ball tracker (camera frames -> rod height) and apex
-detection (a ballistic fit over the top of a tracked flight). ROS-free; the
-``observer_node`` package is its ROS face.
+Exports:
+
+* ``apex``: ``detect_apex(time_s, height_m)`` -> ``ApexObservation`` (rest height
+  before motion, flight, a robust ballistic fit over the top), ``ObservationError``;
+* ``tracker``: the white-ball tracker for mono8 / rgb8 frames (``BallTracker``),
+  the frame renderer with a known centre (``render_ball_frame``), ``TrackerError``;
+* ``synthetic``: ballistic tracks with a known apex (``SyntheticJump``).
 """
+
+from terrain_jump.observation.apex import (
+    STANDARD_GRAVITY_M_PER_S2,
+    ApexObservation,
+    ObservationError,
+    detect_apex,
+)
+
+__all__ = ["STANDARD_GRAVITY_M_PER_S2", "ApexObservation", "ObservationError", "detect_apex"]
