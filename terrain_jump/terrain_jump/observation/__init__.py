@@ -15,5 +15,18 @@ from terrain_jump.observation.apex import (
     ObservationError,
     detect_apex,
 )
+from terrain_jump.observation.tracker import (
+    BallPosition,
+    BallTracker,
+    FrameFormatError,
+    Rejection,
+    TrackerError,
+    frame_from_image,
+    render_ball_frame,
+)
 
-__all__ = ["STANDARD_GRAVITY_M_PER_S2", "ApexObservation", "ObservationError", "detect_apex"]
+__all__ = [
+    "STANDARD_GRAVITY_M_PER_S2", "ApexObservation", "BallPosition", "BallTracker",
+    "FrameFormatError", "ObservationError", "Rejection", "TrackerError", "detect_apex",
+    "frame_from_image", "render_ball_frame",
+]
