@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -75,7 +76,7 @@ def _salvage(file: Path) -> tuple[list[tuple[Any, Any, Any]], str]:
         try:
             for item in reader.iter_messages(log_time_order=False):
                 recovered.append(item)
-        except (McapError, EOFError, ValueError, KeyError) as exc:
+        except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:
             return recovered, f"{type(exc).__name__}: {exc}".rstrip(": ")
     return recovered, ""
 
