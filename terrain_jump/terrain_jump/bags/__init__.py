@@ -1,5 +1,39 @@
-"""Bags (not written yet: the observer issue).
+"""Bags: one rosbag2 bag (MCAP storage) per jump, written with ``rosbags``.
 
-What goes here: the rosbag2 (MCAP) layout of a recorded jump, its writer,
-reader, repair of a bag cut short, and replay. Written with ``rosbags``.
+Exports:
+
+* ``writer``: ``JumpBagWriter`` (records CDR bytes as they arrive, flushing a chunk
+  every ``flush_interval_s`` so a killed recorder loses little), ``TopicSpec``,
+  ``suite_topics()``;
+* ``reader``: ``read_messages()``, ``bag_info()`` / ``format_info()`` (as
+  ``ros2 bag info``), ``require_topics()``;
+* ``repair``: ``repair_bag()`` for a bag whose recorder was killed;
+* ``naming``: ``bag_name()`` / ``parse_bag_name()`` (time-sortable, plan, terrain, target);
+* ``types``: ``bag_typestore()`` (Jazzy + terrain_msgs from its .msg texts);
+* ``messages``: CDR from the core's dataclasses (tests, offline tools);
+* ``errors``: ``BagError`` and its subclasses.
+
+Replay (``bag play``) belongs here too and is not written yet.
 """
+
+from terrain_jump.bags.errors import (
+    BagCorruptError,
+    BagError,
+    BagExistsError,
+    BagNotFoundError,
+    BagTruncatedError,
+    BagWriteError,
+    MissingTopicError,
+    UnknownTopicError,
+)
+from terrain_jump.bags.naming import bag_name, parse_bag_name
+from terrain_jump.bags.reader import BagInfo, BagMessage, bag_info, format_info, read_messages
+from terrain_jump.bags.repair import RepairResult, repair_bag
+from terrain_jump.bags.writer import JumpBagWriter, TopicSpec, suite_topics
+
+__all__ = [
+    "BagCorruptError", "BagError", "BagExistsError", "BagInfo", "BagMessage",
+    "BagNotFoundError", "BagTruncatedError", "BagWriteError", "JumpBagWriter",
+    "MissingTopicError", "RepairResult", "TopicSpec", "UnknownTopicError", "bag_info",
+    "bag_name", "format_info", "parse_bag_name", "read_messages", "repair_bag", "suite_topics",
+]

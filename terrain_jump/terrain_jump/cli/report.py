@@ -1,0 +1,92 @@
+"""``terrain-jump report``: the apex of a recorded jump, re-detected from its raw data.
+
+    terrain-jump report BAG --image-topic TOPIC --metres-per-pixel M --zero-height-row ROW
+                        [--threshold T] [--json]
+
+A bag of camera frames only (``sensor_msgs/Image``, mono8 or rgb8, on TOPIC; MCAP or
+SQLite storage, recorded here or elsewhere): the built-in white-ball tracker on
+every frame (image rows grow downwards; ROW is the row of the ball's centre at
+zero height), then the ballistic apex fit. Prints the apex height above the rest
+height seen before motion and its time since the first frame; ``--json`` gives
+one object with ``apex_height_m``, ``apex_time_s``, ``frames_used``,
+``frames_rejected`` and more. Exit codes: 0 found, 1 no apex in the frames (no
+flight, too few frames), 2 bad input (flags, a bag that cannot be read, a topic
+that is not in it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import Any
+
+from terrain_jump.analysis.frames import apex_from_frames
+from terrain_jump.bags.errors import BagError
+from terrain_jump.cli.args import int_in_range, positive_float
+from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, EXIT_USAGE, report_error
+from terrain_jump.observation.apex import ObservationError
+
+PROG = "terrain-jump report"
+
+
+def finite_float(text: str) -> float:
+    """Any finite number (a row may lie outside the image)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``report``."""
+    report = subparsers.add_parser(
+        "report", help="the apex of a recorded jump from its camera frames",
+        description="Run the built-in white-ball tracker and the ballistic apex fit on the "
+        "camera frames (sensor_msgs/Image, mono8 or rgb8) of a rosbag2 bag (MCAP or SQLite) "
+        "and report the apex height above the rest height seen before motion. Exit code: 0 "
+        "found, 1 no apex in the frames, 2 bad input.")
+    report.add_argument("bag", metavar="BAG", help="the bag directory")
+    report.add_argument("--image-topic", required=True, metavar="TOPIC",
+                        help="the topic of the camera frames")
+    report.add_argument("--metres-per-pixel", required=True, type=positive_float, metavar="M",
+                        help="the camera's scale at the ball [m/pixel]")
+    report.add_argument("--zero-height-row", required=True, type=finite_float, metavar="ROW",
+                        help="the image row of the ball's centre at zero height (rows grow "
+                        "downwards)")
+    report.add_argument("--threshold", type=int_in_range(1, 254), default=128, metavar="T",
+                        help="grey level above which a pixel is the ball (default 128)")
+    report.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    report.set_defaults(func=run_report)
+
+
+def run_report(args: argparse.Namespace) -> int:
+    """Analyse a frame bag."""
+    try:
+        result = apex_from_frames(args.bag, args.image_topic,
+                                  metres_per_pixel=args.metres_per_pixel,
+                                  zero_height_row=args.zero_height_row,
+                                  threshold=args.threshold)
+    except BagError as exc:
+        return report_error(PROG, str(exc), EXIT_USAGE)
+    except ObservationError as exc:
+        return report_error(PROG, f"no apex in the frames of {args.image_topic}: {exc}",
+                            EXIT_FAILED)
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+        return EXIT_OK
+    apex = result.apex
+    reasons = ", ".join(f"{k} {v}" for k, v in result.rejected_by_reason.items()) or "none"
+    print(f"bag:              {result.bag}")
+    print(f"image topic:      {result.image_topic} ({result.frames_total} frames)")
+    print(f"frames used:      {result.frames_used}")
+    print(f"frames rejected:  {result.frames_rejected} ({reasons})")
+    print(f"apex height:      {apex.apex_height_m * 1e3:.2f} mm above rest")
+    print(f"apex time:        {apex.apex_time_s:.4f} s after the first frame "
+          f"(motion from {apex.motion_start_time_s:.4f} s, times from {result.time_base})")
+    print(f"fit:              {apex.samples_used} samples, {apex.samples_rejected} rejected, "
+          f"RMS residual {apex.fit_rms_residual_m * 1e3:.3f} mm")
+    return EXIT_OK
