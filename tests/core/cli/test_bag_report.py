@@ -12,11 +12,10 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from core.bags.conftest import write_jump_bag  # the tests' own helpers (pytest pythonpath)
 from terrain_jump.bags.messages import image_cdr
 from terrain_jump.observation.synthetic import SyntheticJump
 from terrain_jump.observation.tracker import render_ball_frame
-
-from core.bags.conftest import write_jump_bag  # the tests' own helpers (pytest pythonpath)
 
 T0_NS = 1_797_000_000_000_000_000
 MPP = 0.5e-3  # metres per pixel
