@@ -1,17 +1,22 @@
 """``terrain-jump report``: the apex of a recorded jump, re-detected from its raw data.
 
+    terrain-jump report BAG [--json]
     terrain-jump report BAG --image-topic TOPIC --metres-per-pixel M --zero-height-row ROW
                         [--threshold T] [--json]
 
-A bag of camera frames only (``sensor_msgs/Image``, mono8 or rgb8, on TOPIC; MCAP or
-SQLite storage, recorded here or elsewhere): the built-in white-ball tracker on
-every frame (image rows grow downwards; ROW is the row of the ball's centre at
-zero height), then the ballistic apex fit. Prints the apex height above the rest
-height seen before motion and its time since the first frame; ``--json`` gives
-one object with ``apex_height_m``, ``apex_time_s``, ``frames_used``,
-``frames_rejected`` and more. Exit codes: 0 found, 1 no apex in the frames (no
-flight, too few frames), 2 bad input (flags, a bag that cannot be read, a topic
-that is not in it).
+A jump bag of the suite: the apex re-detected from ``/rod_track``, beside the
+recorded ``/apex`` and the plan's target and prediction.
+
+With ``--image-topic``, a bag of camera frames only (``sensor_msgs/Image``, mono8
+or rgb8, on TOPIC; MCAP or SQLite storage, recorded here or elsewhere): the
+built-in white-ball tracker on every frame (image rows grow downwards; ROW is the
+row of the ball's centre at zero height), then the ballistic apex fit. Prints the
+apex height above the rest height seen before motion and its time since the
+first frame; ``--json`` gives one object with ``apex_height_m``, ``apex_time_s``,
+``frames_used``, ``frames_rejected`` and more.
+
+Exit codes: 0 found, 1 no apex in the data (no flight, too few samples), 2 bad
+input (flags, a bag that cannot be read, a topic that is not in it).
 """
 
 from __future__ import annotations
@@ -21,7 +26,9 @@ import json
 import math
 from typing import Any
 
+from terrain_jump import topics
 from terrain_jump.analysis.frames import apex_from_frames
+from terrain_jump.analysis.jump_report import report_jump_bag
 from terrain_jump.bags.errors import BagError
 from terrain_jump.cli.args import int_in_range, positive_float
 from terrain_jump.cli.exits import EXIT_FAILED, EXIT_OK, EXIT_USAGE, report_error
@@ -44,17 +51,19 @@ def finite_float(text: str) -> float:
 def add_parser(subparsers: Any) -> None:
     """Register ``report``."""
     report = subparsers.add_parser(
-        "report", help="the apex of a recorded jump from its camera frames",
-        description="Run the built-in white-ball tracker and the ballistic apex fit on the "
-        "camera frames (sensor_msgs/Image, mono8 or rgb8) of a rosbag2 bag (MCAP or SQLite) "
-        "and report the apex height above the rest height seen before motion. Exit code: 0 "
-        "found, 1 no apex in the frames, 2 bad input.")
+        "report", help="the apex of a recorded jump, re-detected from its tracking or frames",
+        description="A jump bag of the suite: re-detect the apex from /rod_track and compare "
+        "it with the recorded /apex and the plan's target and prediction. With --image-topic: "
+        "run the built-in white-ball tracker and the ballistic apex fit on the camera frames "
+        "(sensor_msgs/Image, mono8 or rgb8) of any rosbag2 bag (MCAP or SQLite) and report "
+        "the apex height above the rest height seen before motion. Exit code: 0 found, 1 no "
+        "apex in the data, 2 bad input.")
     report.add_argument("bag", metavar="BAG", help="the bag directory")
-    report.add_argument("--image-topic", required=True, metavar="TOPIC",
-                        help="the topic of the camera frames")
-    report.add_argument("--metres-per-pixel", required=True, type=positive_float, metavar="M",
-                        help="the camera's scale at the ball [m/pixel]")
-    report.add_argument("--zero-height-row", required=True, type=finite_float, metavar="ROW",
+    report.add_argument("--image-topic", metavar="TOPIC",
+                        help="the topic of the camera frames (a frames-only bag)")
+    report.add_argument("--metres-per-pixel", type=positive_float, metavar="M",
+                        help="the camera's scale at the ball [m/pixel] (with --image-topic)")
+    report.add_argument("--zero-height-row", type=finite_float, metavar="ROW",
                         help="the image row of the ball's centre at zero height (rows grow "
                         "downwards)")
     report.add_argument("--threshold", type=int_in_range(1, 254), default=128, metavar="T",
@@ -64,7 +73,19 @@ def add_parser(subparsers: Any) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    """Analyse a frame bag."""
+    """Analyse a jump bag, or a frame bag with --image-topic."""
+    camera = {"--metres-per-pixel": args.metres_per_pixel,
+              "--zero-height-row": args.zero_height_row}
+    if args.image_topic is None:
+        given = [flag for flag, value in camera.items() if value is not None]
+        if given:
+            return report_error(PROG, f"{' and '.join(given)} need --image-topic (they "
+                                "calibrate the frames of a camera topic)")
+        return _report_jump(args)
+    missing = [flag for flag, value in camera.items() if value is None]
+    if missing:
+        return report_error(PROG, f"--image-topic needs {' and '.join(missing)} (the "
+                            "camera's calibration)")
     try:
         result = apex_from_frames(args.bag, args.image_topic,
                                   metres_per_pixel=args.metres_per_pixel,
@@ -89,4 +110,34 @@ def run_report(args: argparse.Namespace) -> int:
           f"(motion from {apex.motion_start_time_s:.4f} s, times from {result.time_base})")
     print(f"fit:              {apex.samples_used} samples, {apex.samples_rejected} rejected, "
           f"RMS residual {apex.fit_rms_residual_m * 1e3:.3f} mm")
+    return EXIT_OK
+
+
+def _report_jump(args: argparse.Namespace) -> int:
+    """Target, prediction, recorded and re-detected apex of a suite jump bag."""
+    try:
+        result = report_jump_bag(args.bag)
+    except BagError as exc:
+        return report_error(PROG, str(exc), EXIT_USAGE)
+    except ObservationError as exc:
+        return report_error(PROG, f"no apex in {topics.ROD_TRACK_TOPIC}: {exc}", EXIT_FAILED)
+    data = result.as_dict()
+    if args.json:
+        print(json.dumps(data, indent=2))
+        return EXIT_OK
+
+    def mm(value: float | None) -> str:
+        return "-" if value is None else f"{value * 1e3:8.2f} mm"
+
+    print(f"bag:                 {result.bag}")
+    print(f"plan:                {result.plan_id or '-'} on {result.terrain or '-'}")
+    print(f"target apex:         {mm(result.target_apex_height_m)}")
+    print(f"predicted apex:      {mm(result.predicted_apex_height_m)}")
+    print(f"recorded apex:       {mm(result.recorded_apex_height_m)}")
+    print(f"re-detected apex:    {mm(result.apex.apex_height_m)} at "
+          f"{result.apex.apex_time_s:.4f} s ({result.apex.samples_used} samples, "
+          f"RMS {result.apex.fit_rms_residual_m * 1e3:.3f} mm)")
+    print(f"achieved - target:   {mm(data['achieved_minus_target_m'])}")
+    print(f"camera samples:      {result.track_samples} ({result.samples_out_of_order} out of "
+          "order, skipped)")
     return EXIT_OK

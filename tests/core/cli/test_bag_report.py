@@ -12,9 +12,15 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from core.bags.conftest import write_jump_bag  # the tests' own helpers (pytest pythonpath)
-from terrain_jump.bags.messages import image_cdr
-from terrain_jump.observation.synthetic import SyntheticJump
+from core.bags.conftest import (  # the tests' own helpers (pytest pythonpath)
+    make_plan,
+    write_jump_bag,
+)
+from terrain_jump import topics
+from terrain_jump.bags.messages import apex_cdr, image_cdr, plan_cdr, rod_track_cdr
+from terrain_jump.bags.writer import JumpBagWriter, suite_topics
+from terrain_jump.observation.apex import ApexObservation
+from terrain_jump.observation.synthetic import SyntheticJump, synthetic_track
 from terrain_jump.observation.tracker import render_ball_frame
 
 T0_NS = 1_797_000_000_000_000_000
@@ -103,16 +109,18 @@ def test_bad_frames_are_skipped_and_counted(cli, tmp_path: Path) -> None:
     (["--metres-per-pixel", "0", "--zero-height-row", "1"], "finite number > 0"),
     (["--metres-per-pixel", "nan", "--zero-height-row", "1"], "finite number > 0"),
     (["--metres-per-pixel", "1e-3", "--zero-height-row", "inf"], "finite number"),
-    (["--metres-per-pixel", "1e-3"], "--zero-height-row"),
+    (["--metres-per-pixel", "1e-3"], "needs --zero-height-row"),
     (["--metres-per-pixel", "1e-3", "--zero-height-row", "1", "--threshold", "255"],
      "--threshold"),
 ])
 def test_report_bad_flags(capsys, tmp_path: Path, flags, message) -> None:
     from terrain_jump.cli.main import main
-    with pytest.raises(SystemExit) as exc:
-        main(["report", str(tmp_path), "--image-topic", "/x", *flags])
+    try:
+        code = main(["report", str(tmp_path), "--image-topic", "/x", *flags])
+    except SystemExit as exc:  # argparse's own refusals
+        code = int(exc.code or 0)
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and message in err and err.count("\n") == 1
+    assert code == 2 and message in err and err.count("\n") == 1
 
 
 def test_report_bad_bags(cli, tmp_path: Path) -> None:
@@ -174,3 +182,48 @@ def test_bag_repair_and_bad_bags(cli, tmp_path: Path) -> None:
     assert code == 2 and "no bag directory" in err
     code, _, err = cli("bag")
     assert code == 2 and "give an ACTION" in err
+
+
+def _jump_bag_with_track(path: Path, *, with_apex: bool = True) -> None:
+    """A suite jump bag whose /rod_track is a synthetic jump (one batch sent twice)."""
+    t, h = synthetic_track(JUMP, rate_hz=1000.0, noise_m=0.0003, seed=5)
+    with JumpBagWriter(path, suite_topics()) as writer:
+        writer.write(topics.JUMP_PLAN_TOPIC, plan_cdr(make_plan()), T0_NS)
+        for k in range(0, t.size, 20):
+            data = rod_track_cdr("plan-42", T0_NS + k * 10**6, t[k:k + 20], h[k:k + 20])
+            writer.write(topics.ROD_TRACK_TOPIC, data, T0_NS + k * 10**6 + 1)
+            if k == 100:  # a batch delivered twice
+                writer.write(topics.ROD_TRACK_TOPIC, data, T0_NS + k * 10**6 + 2)
+        if with_apex:
+            obs = ApexObservation("plan-42", 0.0499, JUMP.apex_time_s, 3e-4, 140, 0)
+            writer.write(topics.APEX_TOPIC, apex_cdr(obs, stamp_ns=T0_NS + 7 * 10**8),
+                         T0_NS + 7 * 10**8)
+
+
+def test_report_of_a_jump_bag_redetects_the_apex_and_compares(cli, tmp_path: Path) -> None:
+    bag = tmp_path / "jump"
+    _jump_bag_with_track(bag)
+    code, out, err = cli("report", str(bag), "--json")
+    assert code == 0, err
+    result = json.loads(out)
+    assert abs(result["apex_height_m"] - JUMP.apex_rise_m) < 0.0003
+    assert result["target_apex_height_m"] == 0.05 and result["plan_id"] == "plan-42"
+    assert result["recorded_apex_height_m"] == pytest.approx(0.0499)
+    assert result["redetected_minus_recorded_m"] == pytest.approx(
+        result["apex_height_m"] - 0.0499)
+    assert result["samples_out_of_order"] == 20 and result["track_samples"] == 720
+    code, out, _ = cli("report", str(bag))
+    assert code == 0 and "target apex:            50.00 mm" in out
+    assert "recorded apex:          49.90 mm" in out
+
+
+def test_report_of_a_jump_bag_without_tracking_and_flag_mixes(cli, tmp_path: Path) -> None:
+    jump = tmp_path / "notrack"
+    with JumpBagWriter(jump, suite_topics()) as writer:
+        writer.write(topics.JUMP_PLAN_TOPIC, plan_cdr(make_plan()), T0_NS)
+    code, _, err = cli("report", str(jump))
+    assert code == 2 and "no messages on /rod_track" in err and "another robot" in err
+    code, _, err = cli("report", str(jump), "--metres-per-pixel", "1e-3")
+    assert code == 2 and "--metres-per-pixel need --image-topic" in err
+    code, _, err = cli("report", str(jump), "--image-topic", "/cam")
+    assert code == 2 and "needs --metres-per-pixel and --zero-height-row" in err

@@ -1,0 +1,97 @@
+"""The report of one of the suite's jump bags: the apex re-detected from the raw
+tracking (``/rod_track``), against the apex the observer recorded (``/apex``) and
+the plan's target and prediction (``/jump_plan``).
+
+Camera samples whose time is not after the previous sample's (a batch out of
+order, a repeated batch) are skipped and counted.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from terrain_jump import topics
+from terrain_jump.bags.reader import bag_info, read_messages, require_topics
+from terrain_jump.observation.apex import ApexObservation, detect_apex
+
+
+@dataclass(frozen=True)
+class JumpReport:
+    """Target, prediction, recorded and re-detected apex of one jump bag."""
+
+    bag: Path
+    plan_id: str
+    terrain: str
+    target_apex_height_m: float | None
+    predicted_apex_height_m: float | None
+    recorded_apex_height_m: float | None
+    recorded_apex_time_s: float | None
+    apex: ApexObservation  # re-detected from the raw tracking
+    track_samples: int
+    samples_out_of_order: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        def diff(a: float | None) -> float | None:
+            return None if a is None else self.apex.apex_height_m - a
+
+        return {
+            "bag": str(self.bag), "plan_id": self.plan_id, "terrain": self.terrain,
+            "apex_height_m": self.apex.apex_height_m, "apex_time_s": self.apex.apex_time_s,
+            "target_apex_height_m": self.target_apex_height_m,
+            "predicted_apex_height_m": self.predicted_apex_height_m,
+            "recorded_apex_height_m": self.recorded_apex_height_m,
+            "recorded_apex_time_s": self.recorded_apex_time_s,
+            "achieved_minus_target_m": diff(self.target_apex_height_m),
+            "achieved_minus_predicted_m": diff(self.predicted_apex_height_m),
+            "redetected_minus_recorded_m": diff(self.recorded_apex_height_m),
+            "fit_rms_residual_m": self.apex.fit_rms_residual_m,
+            "fit_samples_used": self.apex.samples_used,
+            "fit_samples_rejected": self.apex.samples_rejected,
+            "track_samples": self.track_samples,
+            "samples_out_of_order": self.samples_out_of_order,
+        }
+
+
+def report_jump_bag(bag: str | os.PathLike[str]) -> JumpReport:
+    """Re-detect the apex of a jump bag and put it beside what was recorded and planned."""
+    path = Path(bag)
+    info = bag_info(path)
+    require_topics(info, [topics.ROD_TRACK_TOPIC])
+    times: list[np.ndarray] = []
+    heights: list[np.ndarray] = []
+    plan: Any = None
+    apex_msg: Any = None
+    wanted = [t.name for t in info.topics if t.message_count and t.name in (
+        topics.ROD_TRACK_TOPIC, topics.JUMP_PLAN_TOPIC, topics.APEX_TOPIC)]
+    for item in read_messages(path, wanted):
+        if item.topic == topics.ROD_TRACK_TOPIC:
+            times.append(np.asarray(item.message.time, dtype=float))
+            heights.append(np.asarray(item.message.rod_height, dtype=float))
+        elif item.topic == topics.JUMP_PLAN_TOPIC:
+            plan = item.message
+        else:
+            apex_msg = item.message
+    t = np.concatenate(times) if times else np.zeros(0)
+    h = np.concatenate(heights) if heights else np.zeros(0)
+    # keep each sample only when it is later than every sample kept before it
+    keep = np.zeros(t.size, dtype=bool)
+    latest = -np.inf
+    for i, value in enumerate(t):
+        if value > latest:
+            keep[i], latest = True, value
+    plan_id = plan.id if plan is not None else (apex_msg.plan_id if apex_msg else "")
+    apex = detect_apex(t[keep], h[keep], plan_id=plan_id)
+    return JumpReport(
+        bag=path, plan_id=plan_id, terrain=plan.terrain if plan is not None else "",
+        target_apex_height_m=float(plan.target_apex_height) if plan is not None else None,
+        predicted_apex_height_m=(float(plan.predicted_apex_height) if plan is not None
+                                 else None),
+        recorded_apex_height_m=float(apex_msg.apex_height) if apex_msg is not None else None,
+        recorded_apex_time_s=float(apex_msg.apex_time) if apex_msg is not None else None,
+        apex=apex, track_samples=int(t.size), samples_out_of_order=int(t.size - keep.sum()))
