@@ -11,7 +11,8 @@ Exports:
 * ``naming``: ``bag_name()`` / ``parse_bag_name()`` (time-sortable, plan, terrain, target);
 * ``types``: ``bag_typestore()`` (Jazzy + terrain_msgs from its .msg texts);
 * ``messages``: CDR from the core's dataclasses (tests, offline tools);
-* ``errors``: ``BagError`` and its subclasses.
+* ``errors``: ``BagError`` and its subclasses;
+* ``bench``: ``bench_recording()`` (messages/s and headroom over a jump's stream).
 
 Replay (``bag play``) belongs here too and is not written yet.
 """

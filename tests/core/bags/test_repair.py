@@ -157,3 +157,40 @@ def test_a_whole_bag_is_left_alone(tmp_path: Path) -> None:
     assert not result.repaired and result.messages_recovered == 0
     assert sorted((p.name, p.read_bytes()) for p in bag.iterdir()) == before
     assert os.listdir(tmp_path) == ["whole"]  # no work directory left behind
+
+
+_TIMED_CHILD = """
+import json, sys, time
+sys.path.insert(0, sys.argv[2])
+from conftest_for_child import messages, specs
+from terrain_jump.bags.writer import JumpBagWriter
+writer = JumpBagWriter(sys.argv[1], specs(), flush_interval_s=0.02).open()
+for i, (topic, t_ns, data) in enumerate(messages(), start=1):
+    time.sleep(0.03)  # longer than the flush interval: every write ends with a flush
+    writer.write(topic, data, t_ns)
+    print(json.dumps({"written": i}), flush=True)
+time.sleep(600)
+"""
+
+
+def test_the_timed_flush_alone_keeps_a_killed_recording(tmp_path: Path,
+                                                        child_helpers: Path) -> None:
+    """No explicit flush: the writer's own flush interval bounds what a SIGKILL loses."""
+    bag = tmp_path / "timed"
+    child = subprocess.Popen([sys.executable, "-c", _TIMED_CHILD, str(bag),
+                              str(child_helpers)], stdout=subprocess.PIPE, text=True)
+    written = 0
+    try:
+        assert child.stdout is not None
+        for line in child.stdout:
+            written = json.loads(line)["written"]
+            if written == 8:
+                break
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=60)
+    result = repair_bag(bag)
+    # everything reported written was flushed; at most the write in flight besides
+    assert written <= result.messages_recovered <= written + 1
+    got = [(m.topic, m.log_time_ns, m.data) for m in read_messages(bag)]
+    assert got == jump_messages()[: result.messages_recovered]
