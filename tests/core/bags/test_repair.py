@@ -194,3 +194,46 @@ def test_the_timed_flush_alone_keeps_a_killed_recording(tmp_path: Path,
     assert written <= result.messages_recovered <= written + 1
     got = [(m.topic, m.log_time_ns, m.data) for m in read_messages(bag)]
     assert got == jump_messages()[: result.messages_recovered]
+
+
+_FULL_DISK_CHILD = """
+import json, resource, signal, sys
+sys.path.insert(0, sys.argv[2])
+from conftest_for_child import messages, specs
+from terrain_jump.bags.errors import BagWriteError
+from terrain_jump.bags.writer import JumpBagWriter
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
+resource.setrlimit(resource.RLIMIT_FSIZE, (60_000, resource.RLIM_INFINITY))
+writer = JumpBagWriter(sys.argv[1], specs(), flush_interval_s=3600.0).open()
+flushed = 0
+try:
+    for i, (topic, t_ns, data) in enumerate(messages() * 20, start=1):
+        writer.write(topic, data, 1_797_000_000_000_000_000 + i * 1000)  # increasing
+        if i % 5 == 0:
+            writer.flush()
+            flushed = i
+except BagWriteError as exc:
+    print(json.dumps({"error": str(exc), "flushed": flushed}), flush=True)
+try:
+    writer.close()
+except BagWriteError as exc:
+    print(json.dumps({"close_error": str(exc)}), flush=True)
+"""
+
+
+def test_a_full_disk_is_a_clear_error_and_keeps_what_was_flushed(
+        tmp_path: Path, child_helpers: Path) -> None:
+    """The file size limit of a child process stands in for a full disk (EFBIG, as ENOSPC)."""
+    bag = tmp_path / "full"
+    result = subprocess.run([sys.executable, "-c", _FULL_DISK_CHILD, str(bag),
+                             str(child_helpers)], capture_output=True, text=True, timeout=120)
+    lines = [json.loads(line) for line in result.stdout.splitlines()]
+    assert lines and "error" in lines[0], result.stderr
+    assert lines[0]["error"].startswith(f"cannot write the bag {bag}: File too large")
+    flushed = lines[0]["flushed"]
+    assert flushed >= 5
+    repaired = repair_bag(bag)
+    assert repaired.messages_recovered >= flushed
+    sent = (jump_messages() * 20)[:repaired.messages_recovered]
+    got = [(m.topic, m.data) for m in read_messages(bag)]
+    assert got == [(topic, data) for topic, _, data in sent]
