@@ -22,7 +22,7 @@ import numpy as np
 from terrain_jump.bags.errors import MissingTopicError
 from terrain_jump.bags.reader import bag_info, read_messages
 from terrain_jump.observation.apex import ApexObservation, detect_apex
-from terrain_jump.observation.tracker import BallTracker
+from terrain_jump.observation.tracker import ENCODINGS, BallTracker
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image",)
 FUTURE_TOLERANCE_NS = 1_000_000_000
@@ -89,8 +89,8 @@ def apex_from_frames(bag: str | os.PathLike[str], image_topic: str, *,
     for item in read_messages(path, [image_topic]):
         total += 1
         msg = item.message
-        if tracker.expected_shape is None:
-            tracker.expected_shape = (int(msg.height), int(msg.width))
+        if tracker.expected_shape is None and str(msg.encoding) in ENCODINGS:
+            tracker.expected_shape = (int(msg.height), int(msg.width))  # the first usable
         found = tracker.track_image(int(msg.height), int(msg.width), str(msg.encoding),
                                     int(msg.step), bytes(msg.data))
         if found is None:
