@@ -11,13 +11,13 @@ Height: ``(zero_height_row - row) * metres_per_pixel`` (rows grow downwards).
 
 numpy + scipy.ndimage, not OpenCV: OpenCV is not in the pinned environment,
 and the work per frame is one comparison over the frame and a labelling of
-the small crop that holds the bright pixels, which numpy does in tens of
-microseconds. ``bench_tracker()`` measures it, on rendered frames (ball of
-radius 6 px, noise 2 grey levels), one core of this 2-core machine shared with
-other jobs: 512 x 64 mono8 (512 rows, the vertical axis of the jump; 64
-columns) 8 000 to 8 500 frames/s when the machine was quiet, 3 000 to 4 000
-at a load average of 6; 64 x 512 the same within that spread. Either way
-above the 1000 frames/s the camera delivers (3 to 8 times).
+the small crop that holds the bright pixels: 0.1 to 0.3 ms per frame.
+``bench_tracker()`` measures it on rendered frames (ball of radius 6 px, noise
+2 grey levels), one core of this 2-core machine shared with other jobs:
+512 x 64 mono8 (512 rows, the vertical axis of the jump; 64 columns) 8 000 to
+8 500 frames/s when the machine was quiet, 3 000 to 4 000 at a load average
+of 6; 64 x 512 the same within that spread. Either way above the 1000
+frames/s the camera delivers (3 to 8 times).
 """
 
 from __future__ import annotations
