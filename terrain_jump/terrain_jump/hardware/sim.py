@@ -49,6 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from terrain_jump.errors import ParameterError
 from terrain_jump.hardware.interface import (
     ActuatorState,
     BufferStatus,
@@ -243,7 +244,7 @@ class SimRig(HardwarePlugin):
             if problem:
                 raise SimRigConfigError(f"sim: {problem}")
             values[name] = value
-        factors = {key: float(values[name]) for name, key in MISMATCH_FACTORS.items()
+        factors = {name: float(values[name]) for name in MISMATCH_FACTORS
                    if float(values[name]) != 1.0}
         if not config.model.terrain.is_granular:
             granular = sorted(n for n in factors if n.startswith("terrain_"))
@@ -251,10 +252,11 @@ class SimRig(HardwarePlugin):
                 raise SimRigConfigError(
                     f"sim: {', '.join(granular)} scale a granular terrain's parameters; the "
                     f"rig's terrain {config.model.terrain.name!r} is rigid and has none")
-        params = config.model.scaled({MISMATCH_FACTORS[n]: float(values[n])
-                                      for n in MISMATCH_FACTORS
-                                      if MISMATCH_FACTORS[n] in factors})
-        params.check_ranges("sim mismatch")
+        try:
+            params = config.model.scaled({MISMATCH_FACTORS[n]: f for n, f in factors.items()})
+            params.check_ranges("sim mismatch")
+        except ParameterError as exc:
+            raise SimRigConfigError(f"sim: {exc}") from None
         settings = _Settings(**{name: values[name]  # type: ignore[arg-type]
                                 for name in _Settings.__dataclass_fields__})
         with self._cond:
