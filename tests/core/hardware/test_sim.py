@@ -31,7 +31,7 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
-from hardware_support import pvt_points, resampled, smooth_points
+from pvt_support import pvt_points, resampled, smooth_points
 from terrain_jump import model
 from terrain_jump.hardware.interface import (
     CallbackReturn,
