@@ -347,7 +347,11 @@ class SimRig(HardwarePlugin):
         return ReadResult(ReturnType.OK, "", state)
 
     def _in_motion_locked(self) -> bool:
-        return self._started and not self._command_done and not self._estop.is_set()
+        """Still running through received command (after an abort: until its held end)."""
+        if not self._started or self._plant is None:
+            return False
+        plant = self._plant
+        return not self._command_done or plant.time_s < plant.command_end_s - _TIME_EPS_S
 
     def _fault_locked(self) -> str:
         if self._fault:
@@ -563,6 +567,7 @@ class SimRig(HardwarePlugin):
         if not self._command_done:
             if self._estop.is_set():
                 self._abort_locked()
+                self._queue.clear()  # an abort drops the trajectory's buffer
             else:
                 if not settings.realtime and not self._can_step_fast(t_b):
                     return None  # wait for points (fast mode has no clock to be late against)
