@@ -31,8 +31,11 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
+from hardware_support import short_plan
 from pvt_support import pvt_points, resampled, smooth_points
 from terrain_jump import model
+from terrain_jump.execution import ExecutionStatus, Executor
+from terrain_jump.hardware.component import HardwareComponent
 from terrain_jump.hardware.interface import (
     CallbackReturn,
     PluginConfig,
@@ -296,3 +299,47 @@ def test_bad_segments_are_refused_and_change_nothing(rigid_params: ModelParams,
     assert rig.write(points[:40]).accepted == 32  # at most the free slots
     assert rig.buffer_status().free_slots == 0
     assert rig.write(points[32:]).accepted == 0
+
+
+def test_the_executor_streams_a_plan_through_the_sim_rig(poppy_params: ModelParams,
+                                                         poppy_plan: Plan) -> None:
+    """The whole chain (HardwareComponent, Executor, its streamer) on the sim in fast mode:
+    the hop is simulate()'s on the curve of the points, as when the test streams itself."""
+    expected = simulate(poppy_params, resampled(pvt_points(poppy_plan.command()))).hop_height_m
+    assert expected is not None
+    component = HardwareComponent("sim", watchdog_timeout_s=5.0)
+    try:
+        assert component.configure(poppy_params, "poppy_seeds", {"realtime": False}).ok
+        assert component.activate().ok
+        result = Executor(component).execute(poppy_plan)
+        assert result.status is ExecutionStatus.SUCCEEDED, result.message
+        assert result.segments_sent == result.segments_total == len(
+            pvt_points(poppy_plan.command()))
+        assert result.underruns == 0 and result.late_segments == 0
+        rig = component.plugin
+        assert isinstance(rig, SimRig)
+        hop = rig.plant_summary()["hop_height_m"]
+        assert hop is not None and abs(hop - expected) < HOP_TOL_M
+        camera = component.camera()
+        assert camera is not None
+        assert max(camera.take_camera_samples().rod_height_m) >= hop - 1e-4
+    finally:
+        component.shutdown()
+
+
+def test_a_real_time_jump_through_the_executor_succeeds(rigid_params: ModelParams) -> None:
+    """Paced on the wall clock (a deep buffer, so a loaded test machine cannot drain it)."""
+    component = HardwareComponent("sim", watchdog_timeout_s=5.0)
+    try:
+        assert component.configure(rigid_params, "rigid", {"buffer_depth": 128}).ok
+        assert component.activate().ok
+        plan = short_plan(rigid_params, duration_s=0.3, amplitude_m=0.005)
+        result = Executor(component).execute(plan)
+        assert result.status is ExecutionStatus.SUCCEEDED, result.message
+        assert result.underruns == 0 and result.missed_segments == 0
+        assert component.buffer_status().motion_done
+        state = component.read().state
+        assert state is not None and not state.in_motion
+        assert state.commanded_position_m == pytest.approx(plan.landing_z_d[-1], abs=1e-12)
+    finally:
+        component.shutdown()
