@@ -191,7 +191,8 @@ class SimRig(HardwarePlugin):
         self._thread: threading.Thread | None = None
         self._settings: _Settings | None = None
         self._params: ModelParams | None = None
-        self._rng = np.random.default_rng(0)
+        self._rng = np.random.default_rng(0)  # sensor noise (read)
+        self._camera_rng = np.random.default_rng(1)  # camera noise (servo thread)
         self._camera: collections.deque[tuple[float, float]] = collections.deque()
         self._enabled = False
         self._reset_motion()
@@ -220,6 +221,7 @@ class SimRig(HardwarePlugin):
         self._next_camera = 1
         self._quiet_since_s: float | None = None
         self._settled = False
+        self._max_lag_s = 0.0
 
     def _new_plant(self, start_position_m: float = 0.0) -> Plant:
         assert self._params is not None and self._settings is not None
@@ -261,7 +263,11 @@ class SimRig(HardwarePlugin):
                                 for name in _Settings.__dataclass_fields__})
         with self._cond:
             self._settings, self._params = settings, params
-            self._rng = np.random.default_rng(settings.seed)
+            # Two streams: the camera's depends only on the plant's steps, so one seed
+            # gives the same frames however often read() is called.
+            sensor_seed, camera_seed = np.random.SeedSequence(settings.seed).spawn(2)
+            self._rng = np.random.default_rng(sensor_seed)
+            self._camera_rng = np.random.default_rng(camera_seed)
             self._camera = collections.deque(
                 maxlen=int(_CAMERA_KEEP_S * settings.camera_rate_hz))
             self._reset_motion()
@@ -521,7 +527,7 @@ class SimRig(HardwarePlugin):
         assert settings is not None
         pixels = height_m / settings.metres_per_pixel
         if settings.camera_noise_px > 0.0:
-            pixels += float(self._rng.normal(0.0, settings.camera_noise_px))
+            pixels += float(self._camera_rng.normal(0.0, settings.camera_noise_px))
         self._camera.append((t_s, round(pixels) * settings.metres_per_pixel))
 
     # --- the servo thread ----------------------------------------------------------------
@@ -563,6 +569,8 @@ class SimRig(HardwarePlugin):
             late_by = time.perf_counter() - (self._start_wall_s + t_a)
             if late_by < 0.0:
                 return -late_by
+            if not self._command_done:
+                self._max_lag_s = max(self._max_lag_s, late_by)
         samples: list[tuple[float, float, float]] = []
         if not self._command_done:
             if self._estop.is_set():
@@ -678,6 +686,14 @@ class SimRig(HardwarePlugin):
                         "time_s": None}
             return {"hop_height_m": plant.hop_height_m, "liftoff_time_s": plant.liftoff_time_s,
                     "apex_time_s": plant.apex_time_s, "time_s": plant.time_s}
+
+    @property
+    def max_lag_s(self) -> float:
+        """[s] (real time) how far the servo thread fell behind the wall clock at worst
+        while the command ran: a machine too slow for the servo rate shows here (the
+        plant's clock then lags, and the drive consumes its buffer later than a real one)."""
+        with self._cond:
+            return self._max_lag_s
 
     @property
     def settled(self) -> bool:

@@ -343,3 +343,21 @@ def test_a_real_time_jump_through_the_executor_succeeds(rigid_params: ModelParam
         assert state.commanded_position_m == pytest.approx(plan.landing_z_d[-1], abs=1e-12)
     finally:
         component.shutdown()
+
+
+def test_the_same_seed_gives_the_same_camera_frames(rigid_params: ModelParams,
+                                                    shutdown_after) -> None:
+    points = [Segment(k, k * 0.01, 0.0 if k == 0 else 0.01, 0.0, 0.0) for k in range(21)]
+    frames = []
+    for seed in (3, 3, 4):
+        rig = configured(rigid_params, realtime=False, camera_noise_px=2.0, seed=seed)
+        shutdown_after(rig)
+        stream(rig, points)
+        for _ in range(5):
+            rig.read()  # reads draw sensor noise from their own stream
+        wait_until(lambda rig=rig: rig.settled, "rest")
+        frames.append(rig.take_camera_samples().rod_height_m)
+    n = min(len(f) for f in frames)
+    assert n >= 200
+    assert list(frames[0][:n]) == list(frames[1][:n])
+    assert list(frames[0][:n]) != list(frames[2][:n])
