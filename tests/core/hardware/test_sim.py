@@ -6,8 +6,10 @@ Expected values come from elsewhere than the rig:
   ``simulate()`` finds for the curve the drive interpolates (the plan's command
   resampled at the segment points): the rig integrates that same curve on the
   stepped plant, which agrees with a whole-command run to ~0.1 um
-  (terrain_jump.simulation.plant's docstring; 1 um allowed here, as in
-  test_plant). Against the plan's own predicted apex the bound is looser
+  (terrain_jump.simulation.plant's docstring; 0.2 um allowed here, where 2 ms
+  segments restart the integrator less often than test_plant's 1 um case:
+  2e-8 is found, and PVT velocities off by 1 % already move the hop ~1 um).
+  Against the plan's own predicted apex the bound is looser
   (20 um): the resampling error of 2 ms segments and the planner's
   collocation error come on top;
 * the rest state is model.rest_state, and the motor then carries its own
@@ -48,7 +50,7 @@ from terrain_jump.params import ModelParams
 from terrain_jump.plan import Plan
 from terrain_jump.simulation import simulate
 
-HOP_TOL_M = 1e-6
+HOP_TOL_M = 2e-7
 PLAN_HOP_TOL_M = 2e-5
 WAIT_S = 120.0  # a hang guard only: nothing here asserts how long anything takes
 
@@ -96,9 +98,12 @@ def shutdown_after():
         rig.on_shutdown()
 
 
+@pytest.mark.parametrize("segment_s", [0.002, 0.010], ids=["2 ms whole", "10 ms in steps"])
 def test_a_streamed_plan_hops_as_simulate_does_on_the_same_curve(
-        poppy_params: ModelParams, poppy_plan: Plan, shutdown_after) -> None:
-    points = pvt_points(poppy_plan.command())
+        poppy_params: ModelParams, poppy_plan: Plan, shutdown_after, segment_s: float) -> None:
+    """2 ms segments go to the plant whole, 10 ms ones (longer than WHOLE_SEGMENT_MAX_S)
+    in servo-step pieces of the same cubic: the curve, and so the hop, is the same."""
+    points = pvt_points(poppy_plan.command(), segment_s)
     expected = simulate(poppy_params, resampled(points)).hop_height_m
     assert expected is not None
     rig = configured(poppy_params, realtime=False)
@@ -109,7 +114,8 @@ def test_a_streamed_plan_hops_as_simulate_does_on_the_same_curve(
     hop = rig.plant_summary()["hop_height_m"]
     assert hop is not None
     assert abs(hop - expected) < HOP_TOL_M
-    assert abs(hop - poppy_plan.predicted_apex_height_m) < PLAN_HOP_TOL_M
+    if segment_s == 0.002:  # 10 ms points resample the plan's curve coarsely (0.2 mm here)
+        assert abs(hop - poppy_plan.predicted_apex_height_m) < PLAN_HOP_TOL_M
     # The camera saw the jump: its highest frame is at least the hop (the rod peaks
     # at or after the CoM apex), within a pixel.
     wait_until(lambda: rig.settled, "rest after the jump")
@@ -361,3 +367,29 @@ def test_the_same_seed_gives_the_same_camera_frames(rigid_params: ModelParams,
     assert n >= 200
     assert list(frames[0][:n]) == list(frames[1][:n])
     assert list(frames[0][:n]) != list(frames[2][:n])
+
+
+def test_an_abort_within_a_long_segment_holds_within_a_few_servo_steps(
+        rigid_params: ModelParams, shutdown_after) -> None:
+    """100 ms segments go to the plant in servo-step pieces: the hold comes where the
+    drive was (a few steps later at most), not at the end of the segment."""
+    rig = configured(rigid_params, realtime=True)
+    shutdown_after(rig)
+    points = smooth_points(1.0, 0.01, segment_s=0.1)  # rising for 0.5 s
+    assert rig.prepare_motion(SegmentSchedule(0.1, len(points), 1.0)).ok
+    assert rig.write(points).accepted == len(points)
+    assert rig.start_motion().ok
+    wait_until(lambda: rig.read().state.time_s >= 0.25, "a quarter second")  # type: ignore[union-attr]
+    before = rig.read().state
+    assert rig.emergency_stop("test").ok
+    assert before is not None and before.time_s < 0.3  # still inside the segment to 0.3 s
+    wait_until(lambda: not rig.read().state.in_motion, "the stop")  # type: ignore[union-attr]
+    held = rig.read().state.commanded_position_m  # type: ignore[union-attr]
+    # When the held position was commanded: bisection on the rising PVT curve.
+    curve = resampled(points)
+    lo, hi = 0.0, 0.5
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(curve.evaluate(np.array([mid]))[0][0]) < held else (lo, mid)
+    servo_step_s = 1.0 / 3000
+    assert before.time_s - servo_step_s <= lo <= before.time_s + 0.02  # a segment is 0.1 s
