@@ -19,6 +19,9 @@ is not in the buffer by the time the drive needs it, that is a buffer
 underrun: counted, latched as a fault, and the drive holds the last point.
 Without ``realtime`` the plant advances as fast as it can, whenever the
 points it needs are in the buffer, and waits (no underrun) when they are not.
+A machine too slow for the servo rate makes the plant's clock lag the wall
+clock (the drive then consumes its buffer later than a real one would):
+:attr:`SimRig.max_lag_s` says by how much at worst.
 
 After the command ends (the last point executed, an underrun, an emergency
 stop, a deactivation), the command holds its position and the plant goes on
@@ -31,7 +34,9 @@ unpowered motor).
 Camera: the ball on the rod, z_r - z_r(rest), at ``camera_rate_hz`` on the
 plant's clock, with Gaussian noise of ``camera_noise_px`` pixels, rounded to
 whole pixels of ``metres_per_pixel``, handed out by
-:meth:`SimRig.take_camera_samples`.
+:meth:`SimRig.take_camera_samples`. Frames come while the plant runs (from
+``start_motion`` until the robot is at rest again), as a camera triggered
+with the jump would record.
 
 Model mismatch: the ``*_scale`` parameters multiply terrain and drive
 parameters of the rig's parameter set (:meth:`ModelParams.scaled`); the plan
