@@ -98,6 +98,7 @@ def shutdown_after():
         rig.on_shutdown()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("segment_s", [0.002, 0.010], ids=["2 ms whole", "10 ms in steps"])
 def test_a_streamed_plan_hops_as_simulate_does_on_the_same_curve(
         poppy_params: ModelParams, poppy_plan: Plan, shutdown_after, segment_s: float) -> None:
@@ -148,6 +149,7 @@ def test_at_rest_the_rig_is_in_the_model_rest_state(rigid_params: ModelParams,
     assert len(heights) > 0 and max(abs(h) for h in heights) == 0.0
 
 
+@pytest.mark.slow
 def test_softer_grains_lower_the_hop_as_simulate_on_the_scaled_set(
         poppy_params: ModelParams, poppy_plan: Plan, shutdown_after) -> None:
     points = pvt_points(poppy_plan.command())
@@ -307,6 +309,7 @@ def test_bad_segments_are_refused_and_change_nothing(rigid_params: ModelParams,
     assert rig.write(points[32:]).accepted == 0
 
 
+@pytest.mark.slow
 def test_the_executor_streams_a_plan_through_the_sim_rig(poppy_params: ModelParams,
                                                          poppy_plan: Plan) -> None:
     """The whole chain (HardwareComponent, Executor, its streamer) on the sim in fast mode:
