@@ -1,0 +1,406 @@
+"""``copley``: the Copley Accelnet driver (ASCII over RS-232; CANopen not yet).
+
+Sequence, as in Copley's serial PVT example: configure opens the port at the
+drive's power-on 9600 baud, switches both ends to ``baud`` with
+``s r0x90 RATE`` and learns the PVT buffer's depth (free slots of the cleared
+buffer); activate disables, clears latched faults and enables in programmed
+position mode (``s r0x24 21``); prepare_motion clears the buffer, selects PVT
+(``s r0xc8 3``) and latches the commanded position as the start; write sends
+points as ``s r0x115 T P V`` with P = start + round((z_d - z_d(0)) *
+counts_per_m) and V in 0.1 counts/s, T the duration of the segment that
+starts at the point (0 on the last: the move ends there), as many as the
+free-slot count (``g r0x115``) allows; start_motion is ``t 1``; an ``e CODE``
+reply, a garbled reply or no reply within ``reply_timeout_s`` is an ERROR;
+deactivate and emergency_stop abort (``t 0``) and disable (``s r0x24 0``).
+
+Transitions return a bare :class:`CallbackReturn`; why one failed is in
+:attr:`CopleyDrive.last_message`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+from terrain_jump.hardware.copley import protocol as p
+from terrain_jump.hardware.copley.link import SerialLinkBudget, check_serial_link
+from terrain_jump.hardware.copley.serial_driver import SerialLink, SerialPortError
+from terrain_jump.hardware.interface import (
+    ActuatorState,
+    BufferStatus,
+    CallbackReturn,
+    HardwarePlugin,
+    LinkCheck,
+    PluginConfig,
+    ReadResult,
+    Result,
+    ReturnType,
+    Segment,
+    SegmentSchedule,
+    SegmentTiming,
+    WriteResult,
+)
+from terrain_jump.parameter_spec import ParameterSpec
+from terrain_jump.plan import MAX_COMMAND_M
+
+TRANSPORTS = ("serial", "canopen")
+# No actuator speed of this robot comes near this (it bounds the digits of V on the wire).
+MAX_SPEED_M_PER_S = 10.0
+_READ_REGISTERS = (p.Register.ACTUAL_POSITION, p.Register.COMMANDED_POSITION,
+                   p.Register.EVENT_STATUS)
+
+
+class CopleyDrive(HardwarePlugin):
+    """A Copley Accelnet over its RS-232 ASCII interface (see the module docstring)."""
+
+    PARAMETERS = (
+        ParameterSpec("transport", "serial", "How to reach the drive: serial (ASCII over "
+                      "RS-232) or canopen (not implemented yet: refused)."),
+        ParameterSpec("port", "", "Serial device of the drive (/dev/ttyUSB0, a pty path)."),
+        ParameterSpec("baud", 115200, "[bit/s] Serial rate to run at (the port opens at the "
+                      "drive's power-on 9600 and switches with r0x90).",
+                      int_range=(9600, 115200)),
+        ParameterSpec("can_interface", "virtual", "python-can interface (canopen transport)."),
+        ParameterSpec("can_channel", "copley", "python-can channel (canopen transport)."),
+        ParameterSpec("node_id", 1, "[-] CANopen node id of the drive (canopen transport).",
+                      int_range=(1, 127)),
+        ParameterSpec("counts_per_m", 1e6, "[counts/m] Encoder counts per metre of actuator "
+                      "travel.", float_range=(1.0, 1e9)),
+        ParameterSpec("segment_ms", 5, "[ms] PVT segment time the executor uses by default "
+                      "(whole ms, 1-255).", int_range=(1, p.MAX_SEGMENT_MS)),
+        ParameterSpec("reply_timeout_s", 0.2, "[s] How long to wait for a reply beyond its "
+                      "bytes' time on the wire; longer is a drive that stopped answering.",
+                      float_range=(0.005, 5.0)),
+        ParameterSpec("max_write_s", 0.1, "[s] Wire time one write call may take (it sends "
+                      "fewer points than free slots beyond it; below the watchdog).",
+                      float_range=(0.001, 1.0)),
+    )
+
+    def __init__(self) -> None:
+        self.last_message = ""
+        self._link: SerialLink | None = None
+        self._counts_per_m = 1e6
+        self._segment_ms = 5
+        self._max_write_s = 0.1
+        self._baud = p.POWER_ON_BAUD
+        self._depth = 32
+        self._reset_motion()
+        self._stopped = ""  # why an emergency stop happened ("" : none)
+        self._last_read: tuple[float, int] | None = None
+
+    def _reset_motion(self) -> None:
+        self._start_counts = 0
+        self._z0_m: float | None = None
+        self._schedule: SegmentSchedule | None = None
+        self._motion_ms = 5
+        self._sent = 0
+        self._free = 0
+        self._ended = False
+        self._last_point: p.PvtPoint | None = None
+        self._last_point_final = False
+        self._started_at: float | None = None
+        self._underruns = 0
+        self._motion_done = False
+
+    # --- lifecycle -----------------------------------------------------------------
+
+    def _fail(self, message: str, status: CallbackReturn = CallbackReturn.FAILURE
+              ) -> CallbackReturn:
+        self.last_message = message
+        return status
+
+    def on_configure(self, config: PluginConfig) -> CallbackReturn:
+        params = config.parameters
+        transport = str(params.get("transport", "serial"))
+        if transport == "canopen":
+            return self._fail("copley.transport 'canopen' is not implemented yet: use "
+                              "'serial'")
+        if transport not in TRANSPORTS:
+            return self._fail(f"copley.transport must be one of {TRANSPORTS}, got "
+                              f"{transport!r}")
+        port = str(params.get("port", ""))
+        if not port:
+            return self._fail("copley.port is empty: give the drive's serial device path")
+        baud = int(params.get("baud", 115200))
+        if baud not in p.SUPPORTED_BAUDS:
+            return self._fail(f"copley.baud must be one of {p.SUPPORTED_BAUDS}, got {baud}")
+        self._counts_per_m = float(params.get("counts_per_m", 1e6))
+        self._segment_ms = int(params.get("segment_ms", 5))
+        self._max_write_s = float(params.get("max_write_s", 0.1))
+        timeout_s = float(params.get("reply_timeout_s", 0.2))
+        try:
+            link = SerialLink(port, baud=p.POWER_ON_BAUD, reply_timeout_s=timeout_s)
+        except SerialPortError as exc:
+            return self._fail(str(exc))
+        try:
+            self._connect(link, baud)
+            link.command(p.set_command(p.Register.PVT_BUFFER, p.PVT_CLEAR_BUFFER))
+            self._depth = link.command(p.get_command(p.Register.PVT_BUFFER)).value
+        except p.CopleyProtocolError as exc:
+            link.close()
+            return self._fail(f"the drive on {port} does not answer as a Copley drive: {exc}")
+        self._link, self._baud = link, baud
+        self.last_message = f"Copley drive on {port} at {baud} baud, {self._depth}-slot buffer"
+        return CallbackReturn.SUCCESS
+
+    def _connect(self, link: SerialLink, baud: int) -> None:
+        """Find the drive at 9600 (power-on) or already at ``baud``; switch to ``baud``."""
+        try:
+            link.command(p.get_command(p.Register.EVENT_STATUS))
+        except p.ReplyTimeoutError:
+            if baud == p.POWER_ON_BAUD:
+                raise
+            link.set_baud(baud)  # a drive left at the rate by an earlier session
+            link.command(p.get_command(p.Register.EVENT_STATUS))
+        if link.baud != baud:
+            link.command(p.set_command(p.Register.BAUD_RATE, baud))
+            time.sleep(0.01)
+            link.set_baud(baud)
+            link.command(p.get_command(p.Register.EVENT_STATUS))
+
+    def on_activate(self) -> CallbackReturn:
+        link = self._require_link()
+        try:
+            link.command(p.set_command(p.Register.DESIRED_STATE, p.DESIRED_STATE_DISABLED))
+            link.command(p.set_command(p.Register.LATCHED_FAULTS, p.ALL_FAULTS))
+            link.command(p.set_command(p.Register.DESIRED_STATE,
+                                       p.DESIRED_STATE_PROGRAMMED_POSITION))
+            latched = link.command(p.get_command(p.Register.LATCHED_FAULTS)).value
+        except p.CopleyProtocolError as exc:
+            return self._fail(f"enabling the drive failed: {exc}")
+        if latched:
+            self._disable_quietly()
+            return self._fail(f"the drive keeps a latched fault after clearing: "
+                              f"{p.describe_faults(latched)} (r0xa4 = 0x{latched:x})")
+        self._stopped = ""
+        self._reset_motion()
+        return CallbackReturn.SUCCESS
+
+    def on_deactivate(self) -> CallbackReturn:
+        link = self._require_link()
+        try:
+            link.command(p.trajectory_command(0))
+            link.command(p.set_command(p.Register.DESIRED_STATE, p.DESIRED_STATE_DISABLED))
+        except p.CopleyProtocolError as exc:
+            return self._fail(f"could not disable the drive: {exc}", CallbackReturn.ERROR)
+        self._reset_motion()
+        return CallbackReturn.SUCCESS
+
+    def on_cleanup(self) -> CallbackReturn:
+        self._close(back_to_power_on=True)
+        return CallbackReturn.SUCCESS
+
+    def on_shutdown(self) -> CallbackReturn:
+        self._disable_quietly()
+        self._close(back_to_power_on=True)
+        return CallbackReturn.SUCCESS
+
+    def on_error(self) -> CallbackReturn:
+        self._disable_quietly()
+        self._close(back_to_power_on=False)
+        return CallbackReturn.SUCCESS
+
+    def _close(self, *, back_to_power_on: bool) -> None:
+        link, self._link = self._link, None
+        if link is None:
+            return
+        if back_to_power_on and link.baud != p.POWER_ON_BAUD:
+            try:  # the next session finds the drive where a power cycle would leave it
+                link.command(p.set_command(p.Register.BAUD_RATE, p.POWER_ON_BAUD))
+            except p.CopleyProtocolError:
+                pass
+        link.close()
+
+    def _disable_quietly(self) -> None:
+        if self._link is None:
+            return
+        for line in (p.trajectory_command(0),
+                     p.set_command(p.Register.DESIRED_STATE, p.DESIRED_STATE_DISABLED)):
+            try:
+                self._link.command(line, timeout_s=0.05)
+            except p.CopleyProtocolError:
+                pass
+
+    def _require_link(self) -> SerialLink:
+        if self._link is None:
+            raise p.CopleyProtocolError("the copley plugin is not configured (no open port)")
+        return self._link
+
+    # --- state -----------------------------------------------------------------------
+
+    def read(self) -> ReadResult:
+        link = self._require_link()
+        try:
+            position, commanded, status = (link.command(p.get_command(r)).value
+                                           for r in _READ_REGISTERS)
+            latched = (link.command(p.get_command(p.Register.LATCHED_FAULTS)).value
+                       if status & p.EventStatus.LATCHED_FAULT else 0)
+        except p.CopleyProtocolError as exc:
+            return ReadResult(ReturnType.ERROR, str(exc))
+        now = time.monotonic()
+        velocity = 0.0
+        if self._last_read is not None and now > self._last_read[0]:
+            velocity = (position - self._last_read[1]) / (now - self._last_read[0])
+        self._last_read = (now, position)
+        in_motion = bool(status & p.EventStatus.IN_MOTION)
+        fault = p.describe_faults(latched)
+        state = ActuatorState(
+            time_s=0.0 if self._started_at is None else now - self._started_at,
+            position_m=self._to_m(position), velocity_m_per_s=velocity / self._counts_per_m,
+            commanded_position_m=self._to_m(commanded), in_motion=in_motion, fault=fault)
+        if self._ended and not in_motion and self._sent and not fault:
+            self._motion_done = True
+        if fault:
+            return ReadResult(ReturnType.ERROR, f"drive fault: {fault} (r0xa4 = 0x{latched:x})",
+                              state)
+        return ReadResult(ReturnType.OK, "", state)
+
+    def _to_m(self, counts: int) -> float:
+        """Drive counts in the plan's metres (relative to the start latched for the jump)."""
+        z0 = 0.0 if self._z0_m is None else self._z0_m
+        return float(z0 + (counts - self._start_counts) / self._counts_per_m)
+
+    # --- motion --------------------------------------------------------------------------
+
+    def segment_timing(self) -> SegmentTiming:
+        return SegmentTiming(default_s=self._segment_ms * 1e-3, min_s=1e-3,
+                             max_s=p.MAX_SEGMENT_MS * 1e-3, quantum_s=1e-3)
+
+    def buffer_status(self) -> BufferStatus:
+        link = self._require_link()
+        if not self._stopped and self._schedule is not None:
+            try:
+                self._free = link.command(p.get_command(p.Register.PVT_BUFFER)).value
+            except p.DriveErrorReply as exc:
+                if exc.code != p.E_BUFFER_UNDERFLOW:
+                    raise
+                self._underruns = max(self._underruns, 1)
+        fill = self._depth - self._free
+        return BufferStatus(depth=self._depth, free_slots=self._free,
+                            executed=max(0, self._sent - fill), underruns=self._underruns,
+                            motion_done=self._motion_done)
+
+    def link_budget(self, start_counts: int | None = None) -> SerialLinkBudget:
+        """What a point and a pass of the loop cost on the wire at the configured rate."""
+        big = abs(self._start_counts if start_counts is None else start_counts) + \
+            math.ceil(MAX_COMMAND_M * self._counts_per_m)
+        fast = math.ceil(MAX_SPEED_M_PER_S * self._counts_per_m / p.VELOCITY_UNIT_COUNTS_PER_S)
+        segment = len(p.segment_command(p.MAX_SEGMENT_MS, -big, -fast)) + len(p.ok_reply())
+        poll = len(p.get_command(p.Register.PVT_BUFFER)) + len(p.value_reply(self._depth))
+        read = sum(len(p.get_command(r)) for r in _READ_REGISTERS) + 2 * len(
+            p.value_reply(-big)) + len(p.value_reply(-(2**31)))
+        seg_s = p.transmission_s(segment, self._baud)
+        return SerialLinkBudget(self._baud, self._depth, segment, poll + read,
+                                max(1, int(self._max_write_s / seg_s)))
+
+    def check_link(self, schedule: SegmentSchedule) -> LinkCheck:
+        ms = schedule.segment_duration_s * 1e3
+        if not self.segment_timing().accepts(schedule.segment_duration_s):
+            return LinkCheck(False, f"a Copley PVT segment lasts a whole 1-{p.MAX_SEGMENT_MS} "
+                             f"ms, the plan asks for {ms:g} ms",
+                             required_segments_per_s=schedule.segments_per_s)
+        start = self._start_counts
+        if self._link is not None:
+            try:
+                start = self._link.command(p.get_command(p.Register.COMMANDED_POSITION)).value
+            except p.CopleyProtocolError as exc:
+                return LinkCheck(False, f"cannot check the link: {exc}")
+        return check_serial_link(schedule, self.link_budget(start))
+
+    def prepare_motion(self, schedule: SegmentSchedule) -> Result:
+        if self._stopped:
+            return Result.error(f"stopped ({self._stopped}): deactivate first")
+        check = self.check_link(schedule)
+        if not check.ok:
+            return Result.error(check.message)
+        link = self._require_link()
+        self._reset_motion()
+        try:
+            link.command(p.set_command(p.Register.PVT_BUFFER, p.PVT_CLEAR_BUFFER))
+            link.command(p.set_command(p.Register.TRAJECTORY_MODE, p.PVT_MODE))
+            self._start_counts = link.command(p.get_command(p.Register.COMMANDED_POSITION)).value
+            self._free = link.command(p.get_command(p.Register.PVT_BUFFER)).value
+        except p.CopleyProtocolError as exc:
+            return Result.error(str(exc))
+        self._schedule = schedule
+        self._motion_ms = round(schedule.segment_duration_s * 1e3)
+        return Result.success()
+
+    def write(self, segments: Sequence[Segment]) -> WriteResult:
+        if self._stopped:
+            return WriteResult(ReturnType.ERROR, f"stopped ({self._stopped})")
+        if self._schedule is None:
+            return WriteResult(ReturnType.ERROR, "write before prepare_motion")
+        link = self._require_link()
+        budget = self.link_budget()
+        take = min(len(segments), self._free, budget.max_batch)
+        accepted = 0
+        last_index = self._schedule.segment_count - 1
+        for segment in segments[:take]:
+            if self._z0_m is None:
+                if segment.index != 0:
+                    return WriteResult(ReturnType.ERROR, f"the first segment written must be "
+                                       f"point 0, got point {segment.index}", accepted)
+                self._z0_m = float(segment.position_m)
+            final = segment.index >= last_index
+            point = p.PvtPoint(
+                0 if final else self._motion_ms,
+                self._start_counts + round((segment.position_m - self._z0_m)
+                                           * self._counts_per_m),
+                round(segment.velocity_m_per_s * self._counts_per_m
+                      / p.VELOCITY_UNIT_COUNTS_PER_S))
+            try:
+                link.command(p.segment_command(point.time_ms, point.position_counts,
+                                               point.velocity_tenth_counts_per_s))
+            except p.CopleyProtocolError as exc:
+                return WriteResult(ReturnType.ERROR, f"point {segment.index}: {exc}", accepted)
+            accepted += 1
+            self._sent += 1
+            self._free -= 1
+            self._last_point, self._last_point_final = point, final
+        return WriteResult(ReturnType.OK, "", accepted)
+
+    def start_motion(self) -> Result:
+        if self._stopped:
+            return Result.error(f"stopped ({self._stopped})")
+        try:
+            self._require_link().command(p.trajectory_command(1))
+        except p.CopleyProtocolError as exc:
+            return Result.error(str(exc))
+        self._started_at = time.monotonic()
+        return Result.success()
+
+    def end_motion(self) -> Result:
+        if self._last_point is not None and not self._last_point_final:
+            # The move ends on a point with T = 0: repeat the last one so marked.
+            last = self._last_point
+            try:
+                self._require_link().command(p.segment_command(
+                    0, last.position_counts, 0))
+            except p.CopleyProtocolError as exc:
+                return Result.error(f"ending the move: {exc}")
+            self._sent += 1
+            self._last_point_final = True
+        self._ended = True
+        return Result.success()
+
+    def emergency_stop(self, reason: str) -> Result:
+        self._stopped = reason or "emergency stop"
+        link = self._link
+        if link is None:
+            return Result.success()
+        lines = (p.trajectory_command(0),
+                 p.set_command(p.Register.DESIRED_STATE, p.DESIRED_STATE_DISABLED))
+        if link.lock.acquire(timeout=0.02):
+            try:
+                for line in lines:
+                    link._command_locked(line, 0.05)
+            except p.CopleyProtocolError as exc:
+                return Result.error(f"emergency stop sent, the drive did not confirm: {exc}")
+            finally:
+                link.lock.release()
+            return Result.success()
+        for line in lines:  # another call holds the line: stop it anyway
+            link.blind_write(line)
+        return Result.success()
