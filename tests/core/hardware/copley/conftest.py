@@ -1,0 +1,40 @@
+"""Fixtures of the Copley driver's tests: a planned jump (solved once per session) and a
+simulated drive on a pty."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+
+from copley_support import COUNTS_PER_M, ORIGIN_COUNTS
+from terrain_jump.hardware.copley import SimulatedCopleyDrive
+from terrain_jump.params import ModelParams, load_model_params
+from terrain_jump.plan import Plan
+from terrain_jump.planning import PlanStatus, plan_jump
+from terrain_jump.resources import default_params_dir
+
+
+@pytest.fixture(scope="session")
+def rigid() -> ModelParams:
+    return load_model_params("rigid", default_params_dir())
+
+
+@pytest.fixture(scope="session")
+def plan(rigid: ModelParams) -> Plan:
+    """A whole 5 cm jump on rigid ground, from the planner (solved once per session)."""
+    outcome = plan_jump(rigid, 0.05)
+    assert outcome.status is PlanStatus.PLANNED, outcome.message
+    assert outcome.plan is not None
+    return outcome.plan
+
+
+@pytest.fixture
+def drive(rigid: ModelParams, plan: Plan) -> Iterator[SimulatedCopleyDrive]:
+    sim = SimulatedCopleyDrive(rigid, counts_per_m=COUNTS_PER_M, origin_counts=ORIGIN_COUNTS,
+                               start_position_m=plan.z_d[0])
+    sim.start()
+    yield sim
+    sim.close()
+
+

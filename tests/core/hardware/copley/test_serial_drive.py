@@ -1,0 +1,185 @@
+"""The real ``copley`` plugin against the simulated drive over a pseudo-terminal.
+
+The drive paces its bytes at the baud rate, so what the link budget says is what
+happens. The executed points are compared with the plan's z_d converted by hand
+(counts relative to the drive's position at the start), the drive's own count of
+underruns shows the buffer never ran dry, and each injected fault must stop the
+motion with a message saying what happened.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import serial
+
+from copley_support import (
+    COUNTS_PER_M,
+    ORIGIN_COUNTS,
+    configure,
+    parameters,
+    plan_segments,
+    stream,
+)
+from terrain_jump.hardware.copley import CopleyDrive, SimulatedCopleyDrive
+from terrain_jump.hardware.copley import protocol as p
+from terrain_jump.hardware.interface import CallbackReturn, PluginConfig
+from terrain_jump.params import ModelParams
+from terrain_jump.plan import Plan
+
+SEGMENT_S = 0.005
+
+
+def wait_until_still(sim: SimulatedCopleyDrive, *, polls: int = 400) -> bool:
+    """True once the drive is not moving (polled, bounded by a count)."""
+    for _ in range(polls):
+        if not sim.moving:
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_a_planned_jump_executes_to_the_count_and_never_runs_dry(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+    plugin = configure(rigid, drive.port, baud=115200)
+    assert drive.baud == 115200  # switched from the power-on 9600 with r0x90
+    schedule, segments = plan_segments(plan, SEGMENT_S)
+    check = plugin.check_link(schedule)
+    assert check.ok, check.message
+    outcome = stream(plugin, schedule, segments)
+    assert outcome.error == ""
+    assert outcome.sent == len(segments)
+    record = drive.record
+    assert record.underruns == 0 and outcome.underruns == 0
+    assert record.errors_sent == []
+    # Every point executed, in order, at k T, at the start position plus the plan's z_d
+    # (relative to z_d(0)) in counts: the quantisation is the only difference.
+    assert len(record.executed) == len(segments)
+    z0 = segments[0].position_m
+    for (t, point), segment in zip(record.executed, segments, strict=True):
+        exact = ORIGIN_COUNTS + (segment.position_m - z0) * COUNTS_PER_M
+        assert abs(point.position_counts - exact) <= 0.5
+        assert abs(point.velocity_tenth_counts_per_s - segment.velocity_m_per_s
+                   * COUNTS_PER_M * 10) <= 0.5
+        assert t == pytest.approx(segment.time_s, abs=1e-9)
+    assert record.executed[-1][1].time_ms == 0  # the last point ends the move
+    # The buffer stayed ahead while points were still coming (the link check predicted it).
+    feeding = record.fills[: len(segments) - drive.buffer_depth]
+    assert min(feeding) >= 1
+    assert check.predicted_min_fill is not None and check.predicted_min_fill >= 1
+    # The rig jumped: the plant driven by the executed command rose about as planned.
+    assert drive.plant.hop_height_m == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
+    assert plugin.on_deactivate() is CallbackReturn.SUCCESS
+    assert plugin.on_cleanup() is CallbackReturn.SUCCESS
+    assert drive.baud == p.POWER_ON_BAUD  # left where a power cycle would leave it
+
+
+def test_a_plan_the_link_cannot_feed_is_refused_before_any_motion(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+    plugin = configure(rigid, drive.port, baud=9600)
+    schedule, segments = plan_segments(plan, 0.001)
+    check = plugin.check_link(schedule)
+    assert not check.ok
+    assert check.message.startswith("9600 baud carries ")
+    assert "the plan needs 1000 (1 ms segments)" in check.message
+    assert "use segment_ms >= " in check.message
+    outcome = stream(plugin, schedule, segments)
+    assert outcome.error == check.message
+    assert outcome.sent == 0 and drive.record.executed == [] and not drive.moving
+    plugin.on_deactivate()
+    plugin.on_cleanup()
+
+
+@pytest.mark.parametrize(("fault", "expected"), [
+    ("fault", "drive fault: following error (r0xa4 = 0x200)"),
+    ("drop_reply", "no reply from the drive on"),
+    ("garble_reply", "garbled reply to"),
+    ("stall", "no reply from the drive on"),
+])
+def test_each_injected_fault_stops_the_motion_with_a_clear_error(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive, fault: str,
+        expected: str) -> None:
+    plugin = configure(rigid, drive.port, baud=115200, reply_timeout_s=0.1)
+    schedule, segments = plan_segments(plan, SEGMENT_S)
+    # Mid-jump: after 60 points taken (0.3 s), or 150 more replies.
+    drive.inject(fault, 60 if fault == "fault" else 150)
+    outcome = stream(plugin, schedule, segments)
+    assert expected in outcome.error
+    assert 0 < outcome.sent < len(segments)
+    stopped = plugin.emergency_stop(outcome.error)
+    assert wait_until_still(drive)  # aborted, faulted, or (stalled link) drained and held
+    deactivated = plugin.on_deactivate()
+    if fault == "stall":  # the drive no longer answers: the component goes through on_error
+        assert deactivated is CallbackReturn.ERROR
+        assert "could not disable the drive: no reply" in plugin.last_message
+        assert plugin.on_error() is CallbackReturn.SUCCESS
+    else:
+        assert stopped.ok, stopped.message
+        assert deactivated is CallbackReturn.SUCCESS
+        assert plugin.on_cleanup() is CallbackReturn.SUCCESS
+    assert len(drive.record.executed) < len(segments)
+
+
+def test_a_start_while_moving_and_segments_outside_pvt_mode_get_copleys_codes(
+        drive: SimulatedCopleyDrive) -> None:
+    with serial.Serial(drive.port, 9600, timeout=1.0) as port:
+        def ask(line: bytes) -> bytes:
+            port.write(line)
+            return bytes(port.read_until(b"\r"))
+
+        assert ask(p.segment_command(5, 0, 0)) == b"e 25\r"  # not in PVT mode
+        assert ask(b"s r0xzz 1\r") == b"e 33\r"
+        assert ask(b"g r0x999\r") == b"e 9\r"
+        for line in (p.set_command(p.Register.DESIRED_STATE, 21),
+                     p.set_command(p.Register.TRAJECTORY_MODE, p.PVT_MODE),
+                     p.segment_command(255, ORIGIN_COUNTS, 0),
+                     p.segment_command(0, ORIGIN_COUNTS + 10, 0)):
+            assert ask(line) == b"ok\r"
+        assert ask(p.trajectory_command(1)) == b"ok\r"
+        assert ask(p.trajectory_command(1)) == b"e 18\r"  # start while moving
+        assert ask(p.get_command(p.Register.EVENT_STATUS)).startswith(b"v ")
+        assert ask(p.trajectory_command(0)) == b"ok\r"
+
+
+def test_a_port_that_does_not_exist_fails_configure_clearly(rigid: ModelParams) -> None:
+    plugin = CopleyDrive()
+    config = PluginConfig(rigid, "rigid",
+                          parameters("/dev/does-not-exist-copley"))
+    assert plugin.on_configure(config) is CallbackReturn.FAILURE
+    assert plugin.last_message.startswith("cannot open serial port /dev/does-not-exist-copley")
+    assert "No such file or directory" in plugin.last_message
+
+
+def test_a_busy_port_fails_configure_clearly(rigid: ModelParams,
+                                             drive: SimulatedCopleyDrive) -> None:
+    with serial.Serial(drive.port, 9600, exclusive=True):
+        plugin = CopleyDrive()
+        config = PluginConfig(rigid, "rigid", parameters(drive.port))
+        assert plugin.on_configure(config) is CallbackReturn.FAILURE
+    assert plugin.last_message.startswith(f"serial port {drive.port} is busy")
+
+
+def test_canopen_is_refused_until_it_is_implemented(rigid: ModelParams) -> None:
+    plugin = CopleyDrive()
+    config = PluginConfig(rigid, "rigid",
+                          parameters("/dev/null", transport="canopen"))
+    assert plugin.on_configure(config) is CallbackReturn.FAILURE
+    assert "'canopen' is not implemented yet" in plugin.last_message
+
+
+def test_a_port_with_no_drive_behind_it_fails_configure(rigid: ModelParams) -> None:
+    import os
+    import tty
+
+    master, slave = os.openpty()  # a serial line nobody answers on
+    try:
+        tty.setraw(slave)
+        plugin = CopleyDrive()
+        config = PluginConfig(rigid, "rigid", parameters(os.ttyname(slave),
+                                                         reply_timeout_s=0.05))
+        assert plugin.on_configure(config) is CallbackReturn.FAILURE
+        assert "does not answer as a Copley drive: no reply" in plugin.last_message
+    finally:
+        os.close(master)
+        os.close(slave)
