@@ -45,6 +45,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "terrain_jump.cli.launch",
     "terrain_jump.cli.call",
     "terrain_jump.cli.demo",
+    "terrain_jump.cli.drive_sim",
 )
 
 
