@@ -11,7 +11,7 @@
 
 from terrain_jump.hardware.copley.drive_sim import SimulatedCopleyDrive
 from terrain_jump.hardware.copley.link import SerialLinkBudget, check_serial_link
-from terrain_jump.hardware.copley.plugin import CopleyDrive
+from terrain_jump.hardware.copley.plugin import CopleyConfigError, CopleyDrive, DriveFaultError
 from terrain_jump.hardware.copley.protocol import (
     ERROR_CODES,
     CopleyProtocolError,
@@ -22,9 +22,11 @@ from terrain_jump.hardware.copley.protocol import (
 
 __all__ = [
     "ERROR_CODES",
+    "CopleyConfigError",
     "CopleyDrive",
     "CopleyProtocolError",
     "DriveErrorReply",
+    "DriveFaultError",
     "GarbledReplyError",
     "ReplyTimeoutError",
     "SerialLinkBudget",

@@ -13,8 +13,14 @@ free-slot count (``g r0x115``) allows; start_motion is ``t 1``; an ``e CODE``
 reply, a garbled reply or no reply within ``reply_timeout_s`` is an ERROR;
 deactivate and emergency_stop abort (``t 0``) and disable (``s r0x24 0``).
 
-Transitions return a bare :class:`CallbackReturn`; why one failed is in
-:attr:`CopleyDrive.last_message`.
+A transition that cannot be done (a port that does not exist or is busy, no
+drive answering, a latched fault that will not clear, the canopen transport)
+raises :class:`CopleyConfigError` with the reason: the component reports its
+text and brings the plugin back to UNCONFIGURED through ``on_error`` (a bare
+FAILURE would carry no reason). The drive's faults surface in
+:meth:`CopleyDrive.buffer_status` (it raises :class:`DriveFaultError`, so the
+streaming loop stops) and in :meth:`CopleyDrive.read` (ERROR, with the fault in
+the state).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from typing import NoReturn
 
 from terrain_jump.hardware.copley import protocol as p
 from terrain_jump.hardware.copley.link import SerialLinkBudget, check_serial_link
@@ -30,6 +37,7 @@ from terrain_jump.hardware.interface import (
     ActuatorState,
     BufferStatus,
     CallbackReturn,
+    HardwareError,
     HardwarePlugin,
     LinkCheck,
     PluginConfig,
@@ -49,6 +57,14 @@ TRANSPORTS = ("serial", "canopen")
 MAX_SPEED_M_PER_S = 10.0
 _READ_REGISTERS = (p.Register.ACTUAL_POSITION, p.Register.COMMANDED_POSITION,
                    p.Register.EVENT_STATUS)
+
+
+class CopleyConfigError(HardwareError):
+    """The drive cannot be configured or enabled (the message says why)."""
+
+
+class DriveFaultError(p.CopleyProtocolError):
+    """The drive reports a latched fault (r0xa0 bit 22; which one in r0xa4)."""
 
 
 class CopleyDrive(HardwarePlugin):
@@ -105,26 +121,25 @@ class CopleyDrive(HardwarePlugin):
 
     # --- lifecycle -----------------------------------------------------------------
 
-    def _fail(self, message: str, status: CallbackReturn = CallbackReturn.FAILURE
-              ) -> CallbackReturn:
+    def _fail(self, message: str) -> NoReturn:
         self.last_message = message
-        return status
+        raise CopleyConfigError(message)
 
     def on_configure(self, config: PluginConfig) -> CallbackReturn:
         params = config.parameters
         transport = str(params.get("transport", "serial"))
         if transport == "canopen":
-            return self._fail("copley.transport 'canopen' is not implemented yet: use "
+            self._fail("copley.transport 'canopen' is not implemented yet: use "
                               "'serial'")
         if transport not in TRANSPORTS:
-            return self._fail(f"copley.transport must be one of {TRANSPORTS}, got "
+            self._fail(f"copley.transport must be one of {TRANSPORTS}, got "
                               f"{transport!r}")
         port = str(params.get("port", ""))
         if not port:
-            return self._fail("copley.port is empty: give the drive's serial device path")
+            self._fail("copley.port is empty: give the drive's serial device path")
         baud = int(params.get("baud", 115200))
         if baud not in p.SUPPORTED_BAUDS:
-            return self._fail(f"copley.baud must be one of {p.SUPPORTED_BAUDS}, got {baud}")
+            self._fail(f"copley.baud must be one of {p.SUPPORTED_BAUDS}, got {baud}")
         self._counts_per_m = float(params.get("counts_per_m", 1e6))
         self._segment_ms = int(params.get("segment_ms", 5))
         self._max_write_s = float(params.get("max_write_s", 0.1))
@@ -132,14 +147,14 @@ class CopleyDrive(HardwarePlugin):
         try:
             link = SerialLink(port, baud=p.POWER_ON_BAUD, reply_timeout_s=timeout_s)
         except SerialPortError as exc:
-            return self._fail(str(exc))
+            self._fail(str(exc))
         try:
             self._connect(link, baud)
             link.command(p.set_command(p.Register.PVT_BUFFER, p.PVT_CLEAR_BUFFER))
             self._depth = link.command(p.get_command(p.Register.PVT_BUFFER)).value
         except p.CopleyProtocolError as exc:
             link.close()
-            return self._fail(f"the drive on {port} does not answer as a Copley drive: {exc}")
+            self._fail(f"the drive on {port} does not answer as a Copley drive: {exc}")
         self._link, self._baud = link, baud
         self.last_message = f"Copley drive on {port} at {baud} baud, {self._depth}-slot buffer"
         return CallbackReturn.SUCCESS
@@ -168,10 +183,10 @@ class CopleyDrive(HardwarePlugin):
                                        p.DESIRED_STATE_PROGRAMMED_POSITION))
             latched = link.command(p.get_command(p.Register.LATCHED_FAULTS)).value
         except p.CopleyProtocolError as exc:
-            return self._fail(f"enabling the drive failed: {exc}")
+            self._fail(f"enabling the drive failed: {exc}")
         if latched:
             self._disable_quietly()
-            return self._fail(f"the drive keeps a latched fault after clearing: "
+            self._fail(f"the drive keeps a latched fault after clearing: "
                               f"{p.describe_faults(latched)} (r0xa4 = 0x{latched:x})")
         self._stopped = ""
         self._reset_motion()
@@ -183,7 +198,8 @@ class CopleyDrive(HardwarePlugin):
             link.command(p.trajectory_command(0))
             link.command(p.set_command(p.Register.DESIRED_STATE, p.DESIRED_STATE_DISABLED))
         except p.CopleyProtocolError as exc:
-            return self._fail(f"could not disable the drive: {exc}", CallbackReturn.ERROR)
+            self.last_message = f"could not disable the drive: {exc}"
+            return CallbackReturn.ERROR
         self._reset_motion()
         return CallbackReturn.SUCCESS
 
@@ -249,8 +265,6 @@ class CopleyDrive(HardwarePlugin):
             time_s=0.0 if self._started_at is None else now - self._started_at,
             position_m=self._to_m(position), velocity_m_per_s=velocity / self._counts_per_m,
             commanded_position_m=self._to_m(commanded), in_motion=in_motion, fault=fault)
-        if self._ended and not in_motion and self._sent and not fault:
-            self._motion_done = True
         if fault:
             return ReadResult(ReturnType.ERROR, f"drive fault: {fault} (r0xa4 = 0x{latched:x})",
                               state)
@@ -268,14 +282,22 @@ class CopleyDrive(HardwarePlugin):
                              max_s=p.MAX_SEGMENT_MS * 1e-3, quantum_s=1e-3)
 
     def buffer_status(self) -> BufferStatus:
+        """Free slots (``g r0x115``) and the drive's status (``g r0xa0``): raises
+        :class:`DriveFaultError` on a latched fault, the link's errors as they come."""
         link = self._require_link()
         if not self._stopped and self._schedule is not None:
-            try:
-                self._free = link.command(p.get_command(p.Register.PVT_BUFFER)).value
-            except p.DriveErrorReply as exc:
-                if exc.code != p.E_BUFFER_UNDERFLOW:
-                    raise
-                self._underruns = max(self._underruns, 1)
+            self._free = link.command(p.get_command(p.Register.PVT_BUFFER)).value
+            status = link.command(p.get_command(p.Register.EVENT_STATUS)).value
+            if status & p.EventStatus.LATCHED_FAULT:
+                latched = link.command(p.get_command(p.Register.LATCHED_FAULTS)).value
+                raise DriveFaultError(f"drive fault: {p.describe_faults(latched)} "
+                                      f"(r0xa4 = 0x{latched:x})")
+            in_motion = bool(status & p.EventStatus.IN_MOTION)
+            if self._started_at is not None and not in_motion and not self._motion_done:
+                if self._ended and self._free == self._depth:
+                    self._motion_done = True
+                else:  # it stopped with points still to execute: its buffer ran dry
+                    self._underruns = max(self._underruns, 1)
         fill = self._depth - self._free
         return BufferStatus(depth=self._depth, free_slots=self._free,
                             executed=max(0, self._sent - fill), underruns=self._underruns,
@@ -287,9 +309,14 @@ class CopleyDrive(HardwarePlugin):
             math.ceil(MAX_COMMAND_M * self._counts_per_m)
         fast = math.ceil(MAX_SPEED_M_PER_S * self._counts_per_m / p.VELOCITY_UNIT_COUNTS_PER_S)
         segment = len(p.segment_command(p.MAX_SEGMENT_MS, -big, -fast)) + len(p.ok_reply())
-        poll = len(p.get_command(p.Register.PVT_BUFFER)) + len(p.value_reply(self._depth))
-        read = sum(len(p.get_command(r)) for r in _READ_REGISTERS) + 2 * len(
-            p.value_reply(-big)) + len(p.value_reply(-(2**31)))
+        status_query = len(p.get_command(p.Register.EVENT_STATUS)) + len(
+            p.value_reply(-(2**31)))
+        # A pass of the executor's loop: two buffer_status calls (free slots and status
+        # each) around the write, and one read (positions and status).
+        poll = 2 * (len(p.get_command(p.Register.PVT_BUFFER)) + len(p.value_reply(self._depth))
+                    + status_query)
+        read = sum(len(p.get_command(r)) for r in _READ_REGISTERS[:2]) + 2 * len(
+            p.value_reply(-big)) + status_query
         seg_s = p.transmission_s(segment, self._baud)
         return SerialLinkBudget(self._baud, self._depth, segment, poll + read,
                                 max(1, int(self._max_write_s / seg_s)))

@@ -22,7 +22,7 @@ from copley_support import (
     plan_segments,
     stream,
 )
-from terrain_jump.hardware.copley import CopleyDrive, SimulatedCopleyDrive
+from terrain_jump.hardware.copley import CopleyConfigError, CopleyDrive, SimulatedCopleyDrive
 from terrain_jump.hardware.copley import protocol as p
 from terrain_jump.hardware.interface import CallbackReturn, PluginConfig
 from terrain_jump.params import ModelParams
@@ -146,9 +146,10 @@ def test_a_port_that_does_not_exist_fails_configure_clearly(rigid: ModelParams) 
     plugin = CopleyDrive()
     config = PluginConfig(rigid, "rigid",
                           parameters("/dev/does-not-exist-copley"))
-    assert plugin.on_configure(config) is CallbackReturn.FAILURE
-    assert plugin.last_message.startswith("cannot open serial port /dev/does-not-exist-copley")
-    assert "No such file or directory" in plugin.last_message
+    with pytest.raises(CopleyConfigError) as info:
+        plugin.on_configure(config)
+    assert str(info.value).startswith("cannot open serial port /dev/does-not-exist-copley")
+    assert "No such file or directory" in str(info.value)
 
 
 def test_a_busy_port_fails_configure_clearly(rigid: ModelParams,
@@ -156,16 +157,16 @@ def test_a_busy_port_fails_configure_clearly(rigid: ModelParams,
     with serial.Serial(drive.port, 9600, exclusive=True):
         plugin = CopleyDrive()
         config = PluginConfig(rigid, "rigid", parameters(drive.port))
-        assert plugin.on_configure(config) is CallbackReturn.FAILURE
-    assert plugin.last_message.startswith(f"serial port {drive.port} is busy")
+        with pytest.raises(CopleyConfigError, match=f"^serial port {drive.port} is busy"):
+            plugin.on_configure(config)
 
 
 def test_canopen_is_refused_until_it_is_implemented(rigid: ModelParams) -> None:
     plugin = CopleyDrive()
     config = PluginConfig(rigid, "rigid",
                           parameters("/dev/null", transport="canopen"))
-    assert plugin.on_configure(config) is CallbackReturn.FAILURE
-    assert "'canopen' is not implemented yet" in plugin.last_message
+    with pytest.raises(CopleyConfigError, match="'canopen' is not implemented yet"):
+        plugin.on_configure(config)
 
 
 def test_a_port_with_no_drive_behind_it_fails_configure(rigid: ModelParams) -> None:
@@ -178,8 +179,9 @@ def test_a_port_with_no_drive_behind_it_fails_configure(rigid: ModelParams) -> N
         plugin = CopleyDrive()
         config = PluginConfig(rigid, "rigid", parameters(os.ttyname(slave),
                                                          reply_timeout_s=0.05))
-        assert plugin.on_configure(config) is CallbackReturn.FAILURE
-        assert "does not answer as a Copley drive: no reply" in plugin.last_message
+        with pytest.raises(CopleyConfigError,
+                           match="does not answer as a Copley drive: no reply"):
+            plugin.on_configure(config)
     finally:
         os.close(master)
         os.close(slave)
