@@ -6,7 +6,8 @@ for the free slots (``g r0x115``) and reads the state. The drive consumes one
 point per segment time. :func:`check_serial_link` plays the driver's own loop
 forward on a clock (the bytes at the baud rate, nothing else: Python's own time
 is not counted, so the prediction is a lower bound on the real fill's
-shortfall), from a full buffer at ``t 1`` to the last point, and refuses a
+shortfall), from one write's worth of points at ``t 1`` (the executor writes
+once before it starts the motion) to the last point, and refuses a
 schedule whose buffer would run dry, naming the limit and by how much.
 
 Timing of the drive (the simulated drive does the same): at ``t 1`` it takes
@@ -60,7 +61,8 @@ def predict_fill(budget: SerialLinkBudget, segment_count: int,
         return FillPrediction(0, None)
     byte_s = 1.0 / budget.bytes_per_s
     seg_s, pass_s = budget.segment_bytes * byte_s, budget.pass_bytes * byte_s
-    prefill = min(budget.buffer_depth, segment_count)
+    # The executor writes once before ``t 1``: one write's worth is pre-filled.
+    prefill = min(budget.buffer_depth, budget.max_batch, segment_count)
     sent_at = np.full(segment_count, -math.inf)  # when each point was in the drive's buffer
     sent, t = prefill, 0.0
 

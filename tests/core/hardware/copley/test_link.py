@@ -41,16 +41,25 @@ def test_a_schedule_the_link_carries_keeps_the_buffer_ahead() -> None:
 
 
 def test_polling_that_eats_the_margin_runs_the_buffer_dry_and_says_when() -> None:
-    # 40 segments/s needed, 960/31 = 31/s carried without polling: refused on the rate. With
-    # 25 ms segments (40/s > 31/s) too; with 34 ms (29.4/s) the rate passes, but 100 bytes of
-    # polling each pass (one segment per pass: max_batch 1) leave 960/131 = 7.3 segments/s.
-    slow = budget(9600, pass_bytes=100, max_batch=1)
-    check = check_serial_link(SegmentSchedule(0.034, 301, 10.2), slow)
+    # 34 ms segments need 29.4/s of the 960/31 = 31.0/s that 9600 baud carries: without
+    # polling the buffer keeps up; with 100 bytes of polling a pass it cannot.
+    schedule = SegmentSchedule(0.034, 301, 10.2)
+    assert check_serial_link(schedule, budget(9600, pass_bytes=0, max_batch=32)).ok
+    check = check_serial_link(schedule, budget(9600, pass_bytes=100, max_batch=32))
     assert not check.ok
-    assert "PVT buffer runs dry" in check.message and "predicted minimum fill -" in check.message
-    # The 32 pre-filled points last until about 31 segments of 34 ms; the link adds ~7/s.
-    dry = predict_fill(slow, 301, 0.034).dry_at_s
-    assert dry is not None and 1.0 < dry < 2.0
+    assert check.message.startswith("at 9600 baud the 32-slot PVT buffer runs dry ")
+    assert "100 bytes of polling per pass" in check.message
+    assert check.predicted_min_fill is not None and check.predicted_min_fill < 0
+    # The 32 pre-filled points cover the first 31 segments (1.05 s) at least.
+    dry = predict_fill(budget(9600, pass_bytes=100, max_batch=32), 301, 0.034).dry_at_s
+    assert dry is not None and 31 * 0.034 <= dry < 10.2
+
+
+def test_the_prefill_is_one_write_and_a_small_one_runs_dry_sooner() -> None:
+    small = predict_fill(budget(9600, pass_bytes=60, max_batch=2), 301, 0.034)
+    full = predict_fill(budget(9600, pass_bytes=60, max_batch=32), 301, 0.034)
+    assert small.dry_at_s is not None
+    assert full.dry_at_s is None or full.dry_at_s > small.dry_at_s
 
 
 def test_the_fill_of_a_hand_counted_case() -> None:

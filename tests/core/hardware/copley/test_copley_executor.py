@@ -1,0 +1,81 @@
+"""The ``copley`` plugin found by name and run through HardwareComponent and the Executor
+(the executor's own streaming loop and checks) against the simulated drive on a pty."""
+
+from __future__ import annotations
+
+import pytest
+
+from copley_support import COUNTS_PER_M, ORIGIN_COUNTS
+from terrain_jump.execution import Executor
+from terrain_jump.execution.checks import PlanRejectedError
+from terrain_jump.execution.outcome import ExecutionStatus
+from terrain_jump.hardware.component import HardwareComponent
+from terrain_jump.hardware.copley import SimulatedCopleyDrive
+from terrain_jump.hardware.interface import CallbackReturn, LifecycleState
+from terrain_jump.params import ModelParams
+from terrain_jump.plan import Plan
+
+
+def active_component(rigid: ModelParams, port: str, **parameters: object) -> HardwareComponent:
+    component = HardwareComponent("copley")
+    configured = component.configure(rigid, "rigid", {"port": port, "counts_per_m": COUNTS_PER_M,
+                                                      **parameters})
+    assert configured.status is CallbackReturn.SUCCESS, configured.message
+    activated = component.activate()
+    assert activated.status is CallbackReturn.SUCCESS, activated.message
+    return component
+
+
+def test_the_executor_jumps_through_copley_to_the_count(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+    component = active_component(rigid, drive.port, baud=115200)
+    executor = Executor(component)
+    prepared = executor.prepare(plan)
+    assert prepared.link is not None and prepared.link.ok
+    result = executor.execute(plan)
+    assert result.status is ExecutionStatus.SUCCEEDED, result.message
+    assert result.underruns == 0 and result.late_segments == 0 and drive.record.underruns == 0
+    assert result.segments_sent == len(prepared.segments) == len(drive.record.executed)
+    z0 = prepared.segments[0].position_m
+    worst = max(abs(point.position_counts - ORIGIN_COUNTS - (s.position_m - z0) * COUNTS_PER_M)
+                for (_, point), s in zip(drive.record.executed, prepared.segments, strict=True))
+    assert worst <= 0.5
+    assert result.min_buffer_fill >= 1
+    assert drive.plant.hop_height_m == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
+    assert component.deactivate().status is CallbackReturn.SUCCESS
+    assert component.cleanup().status is CallbackReturn.SUCCESS
+
+
+def test_the_executor_refuses_a_plan_the_link_cannot_feed(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+    component = active_component(rigid, drive.port, baud=9600)
+    with pytest.raises(PlanRejectedError, match="9600 baud carries 2[0-9] segments/s") as info:
+        Executor(component).execute(plan, segment_duration_s=0.001)
+    assert "the plan needs 1000 (1 ms segments)" in str(info.value)
+    assert drive.record.executed == [] and not drive.moving
+    component.shutdown()
+
+
+def test_a_drive_fault_mid_jump_stops_it_and_the_executor_serves_the_next(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+    component = active_component(rigid, drive.port, baud=115200)
+    executor = Executor(component)
+    drive.inject("fault", 100)
+    result = executor.execute(plan)
+    assert result.status is ExecutionStatus.PLUGIN_ERROR
+    assert "drive fault: following error (r0xa4 = 0x200)" in result.message
+    assert not drive.moving and len(drive.record.executed) < result.segments_total
+    # Made safe and re-armed: the next jump runs to its end.
+    assert component.state is LifecycleState.ACTIVE
+    again = executor.execute(plan)
+    assert again.status is ExecutionStatus.SUCCEEDED, again.message
+    component.shutdown()
+
+
+def test_configure_failures_say_why_through_the_component(rigid: ModelParams) -> None:
+    component = HardwareComponent("copley")
+    missing = component.configure(rigid, "rigid", {"port": "/dev/does-not-exist-copley"})
+    assert "cannot open serial port /dev/does-not-exist-copley" in missing.message
+    assert component.state is LifecycleState.UNCONFIGURED
+    unknown = component.configure(rigid, "rigid", {"port": "/dev/null", "parity": "odd"})
+    assert unknown.status is CallbackReturn.FAILURE and "parity" in unknown.message
