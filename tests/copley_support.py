@@ -3,9 +3,16 @@ parameters, and the streaming loop as the executor runs it (through the interfac
 
 from __future__ import annotations
 
+import json
 import math
+import signal
+import subprocess
+import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -105,3 +112,50 @@ def stream(plugin: CopleyDrive, schedule: SegmentSchedule, segments: Sequence[Se
         return StreamOutcome(str(exc), passes, sent, min_fill, underruns)
     return StreamOutcome(f"not done after {max_passes} passes", passes, sent, min_fill,
                          underruns)
+
+
+class DriveProcess:
+    """``terrain-jump drive-sim`` as its own process, as a real drive is its own machine
+    (sharing the tests' interpreter, its threads would wait on the host's for the GIL).
+    Its state is read from its status file; :meth:`close` returns its record."""
+
+    def __init__(self, directory: Path, *, baud: int = 9600, inject: Sequence[str] = ()) -> None:
+        directory.mkdir(parents=True, exist_ok=True)
+        self.status_path = directory / "drive-status.json"
+        self.record_path = directory / "drive-record.json"
+        argv = [sys.executable, "-m", "terrain_jump.cli", "drive-sim", "--transport", "serial",
+                "--baud", str(baud), "--origin-counts", str(ORIGIN_COUNTS),
+                "--counts-per-m", str(COUNTS_PER_M), "--status-file", str(self.status_path),
+                "--record-file", str(self.record_path), "--duration-s", "240"]
+        for spec in inject:
+            argv += ["--inject", spec]
+        self.process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                        text=True)
+        assert self.process.stdout is not None
+        self.port = self.process.stdout.readline().strip()
+        assert self.port.startswith("/dev/"), self.process.stderr.read() if \
+            self.process.stderr else ""
+
+    def status(self) -> dict[str, Any]:
+        """The drive's state as it last wrote it (waits for the first write)."""
+        for _ in range(200):
+            try:
+                return dict(json.loads(self.status_path.read_text()))
+            except (FileNotFoundError, json.JSONDecodeError):
+                time.sleep(0.02)
+        raise AssertionError("the drive process wrote no status")
+
+    def wait_until_still(self, *, polls: int = 200) -> bool:
+        """True once the drive reports no motion (polled, bounded by a count)."""
+        for _ in range(polls):
+            if not self.status()["moving"]:
+                return True
+            time.sleep(0.05)
+        return False
+
+    def close(self) -> dict[str, Any]:
+        """Stop the drive; its record (every executed point, the rig's hop height)."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+        self.process.wait(timeout=20)
+        return dict(json.loads(self.record_path.read_text()))

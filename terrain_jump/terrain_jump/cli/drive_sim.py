@@ -12,12 +12,17 @@ buffer and moves the simulated rig on ``--terrain`` (see
 :mod:`terrain_jump.hardware.copley.drive_sim`). It runs until Ctrl-C (exit
 130) or for ``--duration-s``. ``--inject KIND:N`` arms a fault (fault after N
 points taken; drop_reply, garble_reply, stall after N replies). ``--transport
-can`` (CANopen) is not implemented yet and is refused.
+can`` (CANopen) is not implemented yet and is refused. ``--status-file`` keeps
+the drive's state in a JSON file (every 50 ms), ``--record-file`` writes every
+executed point and the rig's hop height on exit (SIGINT or SIGTERM): what
+tests running the drive as its own process (as a real drive is) compare with.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -25,11 +30,13 @@ from typing import Any
 
 from terrain_jump.cli.args import check_terrain_arguments, positive_float
 from terrain_jump.cli.exits import EXIT_OK, UsageError
+from terrain_jump.files import atomic_write_text
 from terrain_jump.hardware.copley import protocol
 from terrain_jump.hardware.copley.drive_sim import FAULT_KINDS, SimulatedCopleyDrive
 from terrain_jump.params import load_model_params
 
 PROG = "terrain-jump drive-sim"
+STATUS_PERIOD_S = 0.05
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -59,8 +66,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="the drive's position at power-on, in counts")
     parser.add_argument("--inject", action="append", default=[], metavar="KIND:N",
                         help=f"arm a fault, KIND one of {', '.join(FAULT_KINDS)}; repeatable")
+    parser.add_argument("--start-position-m", type=float, default=0.0,
+                        help="the z_d [m] the power-on position stands for (default 0)")
     parser.add_argument("--duration-s", type=float, default=0.0,
                         help="stop after this long (default 0: until Ctrl-C)")
+    parser.add_argument("--status-file", type=Path, metavar="FILE.json",
+                        help="keep the drive's state (moving, baud, points executed, "
+                        "underruns) in this file, rewritten every 50 ms")
+    parser.add_argument("--record-file", type=Path, metavar="FILE.json",
+                        help="write every executed point and the rig's hop height here on "
+                        "exit")
     parser.set_defaults(func=run)
     return parser
 
@@ -99,7 +114,9 @@ def run(args: argparse.Namespace) -> int:
     drive = SimulatedCopleyDrive(
         params, counts_per_m=args.counts_per_m, baud=args.baud,
         buffer_depth=args.buffer_depth, servo_rate_hz=args.servo_rate_hz,
-        origin_counts=args.origin_counts)
+        origin_counts=args.origin_counts, start_position_m=args.start_position_m)
+    # SIGTERM ends it as Ctrl-C does (the record is written on the way out).
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     port = drive.start()
     try:
         for kind, after in faults:
@@ -110,7 +127,11 @@ def run(args: argparse.Namespace) -> int:
               flush=True)
         deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
         while deadline is None or time.monotonic() < deadline:
-            time.sleep(0.1)
+            if args.status_file is not None:
+                atomic_write_text(args.status_file, json.dumps(drive.summary()))
+            time.sleep(STATUS_PERIOD_S)
     finally:
         drive.close()
+        if args.record_file is not None:
+            atomic_write_text(args.record_file, json.dumps(drive.summary(full=True)))
     return EXIT_OK

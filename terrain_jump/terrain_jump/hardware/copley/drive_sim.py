@@ -139,6 +139,24 @@ class SimulatedCopleyDrive:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def summary(self, *, full: bool = False) -> dict[str, object]:
+        """What the drive is and did, as JSON-able data (``full``: every executed point)."""
+        with self._lock:
+            out: dict[str, object] = {
+                "port": self.port, "baud": self.baud, "moving": self._moving,
+                "executed": len(self.record.executed), "underruns": self.record.underruns,
+                "errors_sent": list(self.record.errors_sent), "commands": self.record.commands,
+                "latched_faults": self._latched,
+            }
+            if full:
+                out["points"] = [[t, pt.time_ms, pt.position_counts,
+                                  pt.velocity_tenth_counts_per_s]
+                                 for t, pt in self.record.executed]
+                out["fills"] = list(self.record.fills)
+        hop = self._plant.hop_height_m
+        out["hop_height_m"] = None if hop is None else float(hop)
+        return out
+
     def inject(self, kind: str, after: int = 0) -> None:
         """Inject a fault: ``fault`` after ``after`` more points taken; ``drop_reply``,
         ``garble_reply`` or ``stall`` after ``after`` more replies."""

@@ -83,7 +83,8 @@ class CopleyDrive(HardwarePlugin):
                       int_range=(1, 127)),
         ParameterSpec("counts_per_m", 1e6, "[counts/m] Encoder counts per metre of actuator "
                       "travel.", float_range=(1.0, 1e9)),
-        ParameterSpec("segment_ms", 5, "[ms] PVT segment time the executor uses by default "
+        # 10 ms: a 32-slot buffer then holds 320 ms, more than a loaded host's worst pause.
+        ParameterSpec("segment_ms", 10, "[ms] PVT segment time the executor uses by default "
                       "(whole ms, 1-255).", int_range=(1, p.MAX_SEGMENT_MS)),
         ParameterSpec("reply_timeout_s", 0.2, "[s] How long to wait for a reply beyond its "
                       "bytes' time on the wire; longer is a drive that stopped answering.",
@@ -97,7 +98,7 @@ class CopleyDrive(HardwarePlugin):
         self.last_message = ""
         self._link: SerialLink | None = None
         self._counts_per_m = 1e6
-        self._segment_ms = 5
+        self._segment_ms = 10
         self._max_write_s = 0.1
         self._baud = p.POWER_ON_BAUD
         self._depth = 32
@@ -141,7 +142,7 @@ class CopleyDrive(HardwarePlugin):
         if baud not in p.SUPPORTED_BAUDS:
             self._fail(f"copley.baud must be one of {p.SUPPORTED_BAUDS}, got {baud}")
         self._counts_per_m = float(params.get("counts_per_m", 1e6))
-        self._segment_ms = int(params.get("segment_ms", 5))
+        self._segment_ms = int(params.get("segment_ms", 10))
         self._max_write_s = float(params.get("max_write_s", 0.1))
         timeout_s = float(params.get("reply_timeout_s", 0.2))
         try:

@@ -1,13 +1,16 @@
-"""Fixtures of the Copley driver's tests: a planned jump (solved once per session) and a
-simulated drive on a pty."""
+"""Fixtures of the Copley driver's tests: a planned jump (solved once per session), a
+simulated drive on a pty in this process (protocol tests: nothing timed) and drive-sim
+processes (jumps: a drive sharing this interpreter would wait on the host for the GIL)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
 
 import pytest
 
-from copley_support import COUNTS_PER_M, ORIGIN_COUNTS
+from copley_support import COUNTS_PER_M, ORIGIN_COUNTS, DriveProcess
 from terrain_jump.hardware.copley import SimulatedCopleyDrive
 from terrain_jump.params import ModelParams, load_model_params
 from terrain_jump.plan import Plan
@@ -38,3 +41,20 @@ def drive(rigid: ModelParams, plan: Plan) -> Iterator[SimulatedCopleyDrive]:
     sim.close()
 
 
+
+
+@pytest.fixture
+def drive_process(tmp_path: Path) -> Iterator[Callable[..., DriveProcess]]:
+    """``drive_process(baud=..., inject=[...])``: a drive-sim process; stopped at teardown."""
+    started: list[DriveProcess] = []
+
+    def start(**options: Any) -> DriveProcess:
+        process = DriveProcess(tmp_path / f"drive{len(started)}", **options)
+        started.append(process)
+        return process
+
+    yield start
+    for process in started:
+        if process.process.poll() is None:
+            process.process.kill()
+            process.process.wait(timeout=10)

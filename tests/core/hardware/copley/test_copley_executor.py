@@ -3,9 +3,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import pytest
 
-from copley_support import COUNTS_PER_M, ORIGIN_COUNTS
+from copley_support import COUNTS_PER_M, ORIGIN_COUNTS, DriveProcess
 from terrain_jump.execution import Executor
 from terrain_jump.execution.checks import PlanRejectedError
 from terrain_jump.execution.outcome import ExecutionStatus
@@ -27,23 +29,27 @@ def active_component(rigid: ModelParams, port: str, **parameters: object) -> Har
 
 
 def test_the_executor_jumps_through_copley_to_the_count(
-        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+        rigid: ModelParams, plan: Plan, drive_process: Callable[..., DriveProcess]) -> None:
+    drive = drive_process()
     component = active_component(rigid, drive.port, baud=115200)
     executor = Executor(component)
     prepared = executor.prepare(plan)
     assert prepared.link is not None and prepared.link.ok
     result = executor.execute(plan)
     assert result.status is ExecutionStatus.SUCCEEDED, result.message
-    assert result.underruns == 0 and result.late_segments == 0 and drive.record.underruns == 0
-    assert result.segments_sent == len(prepared.segments) == len(drive.record.executed)
-    z0 = prepared.segments[0].position_m
-    worst = max(abs(point.position_counts - ORIGIN_COUNTS - (s.position_m - z0) * COUNTS_PER_M)
-                for (_, point), s in zip(drive.record.executed, prepared.segments, strict=True))
-    assert worst <= 0.5
+    assert result.underruns == 0 and result.late_segments == 0
     assert result.min_buffer_fill >= 1
-    assert drive.plant.hop_height_m == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
     assert component.deactivate().status is CallbackReturn.SUCCESS
     assert component.cleanup().status is CallbackReturn.SUCCESS
+    record = drive.close()
+    assert record["underruns"] == 0
+    assert result.segments_sent == len(prepared.segments) == len(record["points"])
+    z0 = prepared.segments[0].position_m
+    worst = max(abs(position - ORIGIN_COUNTS - (s.position_m - z0) * COUNTS_PER_M)
+                for (_, _, position, _), s in zip(record["points"], prepared.segments,
+                                                  strict=True))
+    assert worst <= 0.5
+    assert record["hop_height_m"] == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
 
 
 def test_the_executor_refuses_a_plan_the_link_cannot_feed(
@@ -57,14 +63,15 @@ def test_the_executor_refuses_a_plan_the_link_cannot_feed(
 
 
 def test_a_drive_fault_mid_jump_stops_it_and_the_executor_serves_the_next(
-        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+        rigid: ModelParams, plan: Plan, drive_process: Callable[..., DriveProcess]) -> None:
+    drive = drive_process(inject=["fault:100"])
     component = active_component(rigid, drive.port, baud=115200)
     executor = Executor(component)
-    drive.inject("fault", 100)
     result = executor.execute(plan)
     assert result.status is ExecutionStatus.PLUGIN_ERROR
     assert "drive fault: following error (r0xa4 = 0x200)" in result.message
-    assert not drive.moving and len(drive.record.executed) < result.segments_total
+    status = drive.status()
+    assert drive.wait_until_still() and status["executed"] < result.segments_total
     # Made safe and re-armed: the next jump runs to its end.
     assert component.state is LifecycleState.ACTIVE
     again = executor.execute(plan)

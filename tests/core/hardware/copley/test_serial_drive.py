@@ -9,7 +9,7 @@ motion with a message saying what happened.
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable
 
 import pytest
 import serial
@@ -17,6 +17,7 @@ import serial
 from copley_support import (
     COUNTS_PER_M,
     ORIGIN_COUNTS,
+    DriveProcess,
     configure,
     parameters,
     plan_segments,
@@ -28,51 +29,40 @@ from terrain_jump.hardware.interface import CallbackReturn, PluginConfig
 from terrain_jump.params import ModelParams
 from terrain_jump.plan import Plan
 
-SEGMENT_S = 0.005
-
-
-def wait_until_still(sim: SimulatedCopleyDrive, *, polls: int = 400) -> bool:
-    """True once the drive is not moving (polled, bounded by a count)."""
-    for _ in range(polls):
-        if not sim.moving:
-            return True
-        time.sleep(0.01)
-    return False
+SEGMENT_S = 0.010  # 32 slots x 10 ms: 320 ms of lead for a loaded host
 
 
 def test_a_planned_jump_executes_to_the_count_and_never_runs_dry(
-        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+        rigid: ModelParams, plan: Plan, drive_process: Callable[..., DriveProcess]) -> None:
+    drive = drive_process(baud=9600)
     plugin = configure(rigid, drive.port, baud=115200)
-    assert drive.baud == 115200  # switched from the power-on 9600 with r0x90
+    assert drive.status()["baud"] == 115200  # switched from the power-on 9600 with r0x90
     schedule, segments = plan_segments(plan, SEGMENT_S)
     check = plugin.check_link(schedule)
     assert check.ok, check.message
     outcome = stream(plugin, schedule, segments)
     assert outcome.error == ""
-    assert outcome.sent == len(segments)
-    record = drive.record
-    assert record.underruns == 0 and outcome.underruns == 0
-    assert record.errors_sent == []
-    # Every point executed, in order, at k T, at the start position plus the plan's z_d
-    # (relative to z_d(0)) in counts: the quantisation is the only difference.
-    assert len(record.executed) == len(segments)
-    z0 = segments[0].position_m
-    for (t, point), segment in zip(record.executed, segments, strict=True):
-        exact = ORIGIN_COUNTS + (segment.position_m - z0) * COUNTS_PER_M
-        assert abs(point.position_counts - exact) <= 0.5
-        assert abs(point.velocity_tenth_counts_per_s - segment.velocity_m_per_s
-                   * COUNTS_PER_M * 10) <= 0.5
-        assert t == pytest.approx(segment.time_s, abs=1e-9)
-    assert record.executed[-1][1].time_ms == 0  # the last point ends the move
-    # The buffer stayed ahead while points were still coming (the link check predicted it).
-    feeding = record.fills[: len(segments) - drive.buffer_depth]
-    assert min(feeding) >= 1
-    assert check.predicted_min_fill is not None and check.predicted_min_fill >= 1
-    # The rig jumped: the plant driven by the executed command rose about as planned.
-    assert drive.plant.hop_height_m == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
+    assert outcome.sent == len(segments) and outcome.underruns == 0
     assert plugin.on_deactivate() is CallbackReturn.SUCCESS
     assert plugin.on_cleanup() is CallbackReturn.SUCCESS
-    assert drive.baud == p.POWER_ON_BAUD  # left where a power cycle would leave it
+    record = drive.close()
+    assert record["baud"] == p.POWER_ON_BAUD  # left where a power cycle would leave it
+    assert record["underruns"] == 0 and record["errors_sent"] == []
+    # Every point executed, in order, at k T, at the start position plus the plan's z_d
+    # (relative to z_d(0)) in counts: the quantisation is the only difference.
+    assert len(record["points"]) == len(segments)
+    z0 = segments[0].position_m
+    for (t, _, position, velocity), segment in zip(record["points"], segments, strict=True):
+        exact = ORIGIN_COUNTS + (segment.position_m - z0) * COUNTS_PER_M
+        assert abs(position - exact) <= 0.5
+        assert abs(velocity - segment.velocity_m_per_s * COUNTS_PER_M * 10) <= 0.5
+        assert t == pytest.approx(segment.time_s, abs=1e-9)
+    assert record["points"][-1][1] == 0  # the last point (T = 0) ends the move
+    # The buffer stayed ahead while points were still coming (the link check predicted it).
+    assert min(record["fills"][: len(segments) - 32]) >= 1
+    assert check.predicted_min_fill is not None and check.predicted_min_fill >= 1
+    # The rig jumped: the plant driven by the executed command rose about as planned.
+    assert record["hop_height_m"] == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
 
 
 def test_a_plan_the_link_cannot_feed_is_refused_before_any_motion(
@@ -92,25 +82,25 @@ def test_a_plan_the_link_cannot_feed_is_refused_before_any_motion(
 
 
 @pytest.mark.parametrize(("fault", "expected"), [
-    ("fault", "drive fault: following error (r0xa4 = 0x200)"),
-    ("drop_reply", "no reply from the drive on"),
-    ("garble_reply", "garbled reply to"),
-    ("stall", "no reply from the drive on"),
+    ("fault:60", "drive fault: following error (r0xa4 = 0x200)"),
+    ("drop_reply:160", "no reply from the drive on"),
+    ("garble_reply:160", "garbled reply to"),
+    ("stall:160", "no reply from the drive on"),
 ])
 def test_each_injected_fault_stops_the_motion_with_a_clear_error(
-        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive, fault: str,
+        rigid: ModelParams, plan: Plan, drive_process: Callable[..., DriveProcess], fault: str,
         expected: str) -> None:
+    # Mid-jump: after 60 points taken (0.6 s), or 160 replies (about 110 into the motion).
+    drive = drive_process(inject=[fault])
     plugin = configure(rigid, drive.port, baud=115200, reply_timeout_s=0.1)
     schedule, segments = plan_segments(plan, SEGMENT_S)
-    # Mid-jump: after 60 points taken (0.3 s), or 150 more replies.
-    drive.inject(fault, 60 if fault == "fault" else 150)
     outcome = stream(plugin, schedule, segments)
     assert expected in outcome.error
     assert 0 < outcome.sent < len(segments)
     stopped = plugin.emergency_stop(outcome.error)
-    assert wait_until_still(drive)  # aborted, faulted, or (stalled link) drained and held
+    assert drive.wait_until_still()  # aborted, faulted, or (stalled link) drained and held
     deactivated = plugin.on_deactivate()
-    if fault == "stall":  # the drive no longer answers: the component goes through on_error
+    if fault.startswith("stall"):  # the drive no longer answers: the component's on_error
         assert deactivated is CallbackReturn.ERROR
         assert "could not disable the drive: no reply" in plugin.last_message
         assert plugin.on_error() is CallbackReturn.SUCCESS
@@ -118,7 +108,7 @@ def test_each_injected_fault_stops_the_motion_with_a_clear_error(
         assert stopped.ok, stopped.message
         assert deactivated is CallbackReturn.SUCCESS
         assert plugin.on_cleanup() is CallbackReturn.SUCCESS
-    assert len(drive.record.executed) < len(segments)
+    assert len(drive.close()["points"]) < len(segments)
 
 
 def test_a_start_while_moving_and_segments_outside_pvt_mode_get_copleys_codes(
