@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from terrain_jump.cli.args import check_terrain_arguments, positive_float
+from terrain_jump.cli.args import check_terrain_arguments, output_file_problem, positive_float
 from terrain_jump.cli.exits import EXIT_OK, UsageError
 from terrain_jump.files import atomic_write_text
 from terrain_jump.hardware.copley import protocol
@@ -109,6 +109,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--buffer-depth must be in [2, 1024], got {args.buffer_depth}")
     if args.duration_s < 0.0:
         raise UsageError(f"--duration-s must be >= 0, got {args.duration_s}")
+    for flag, path in (("--status-file", args.status_file), ("--record-file",
+                                                             args.record_file)):
+        if path is not None:
+            problem = output_file_problem(path, flag)
+            if problem:
+                raise UsageError(problem)
     faults = _faults(args.inject)
     params = load_model_params(args.terrain, args.params_dir)
     drive = SimulatedCopleyDrive(

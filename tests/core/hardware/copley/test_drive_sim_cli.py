@@ -41,6 +41,7 @@ def test_the_standalone_drive_prints_its_port_and_the_plugin_drives_it(
     (["--inject", "stall:x"], "N must be a whole number"),
     (["--terrain", "lava"], "unknown terrain 'lava'"),
     (["--buffer-depth", "1"], "--buffer-depth must be in [2, 1024]"),
+    (["--record-file", "/no/such/dir/record.json"], "--record-file"),
 ])
 def test_bad_input_is_one_line_and_exit_2(cli, argv: list[str], message: str) -> None:
     code, out, err = cli("drive-sim", *argv)
