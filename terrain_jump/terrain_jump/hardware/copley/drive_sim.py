@@ -5,7 +5,9 @@
 the master side and answers as an Accelnet does (:mod:`.protocol`), paced at
 its baud rate: a command is taken once its bytes would have arrived at that
 rate and its reply takes as long to go out, so the link's limits are as real
-as on a cable. ``s r0x90 RATE`` changes the rate after the ``ok``.
+as on a cable. ``s r0x90 RATE`` changes the rate after the ``ok``; a command
+sent at another rate than the drive's (the host's termios speed on the pty)
+gets no answer, as framing errors on a cable would.
 
 The PVT buffer (``buffer_depth`` slots) is consumed at the drive's clock from
 ``t 1`` (timing as :mod:`.link` describes); each point taken is appended to a
@@ -29,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import os
 import select
+import termios
 import threading
 import time
 import tty
@@ -42,6 +45,8 @@ from terrain_jump.simulation.plant import Plant, SimulationError
 FAULT_KINDS = ("fault", "drop_reply", "garble_reply", "stall")
 GARBLE = b"o\xfbk?#\r"
 FOLLOWING_ERROR = 1 << 9  # r0xa4 bit 9
+_TERMIOS_BAUDS = {getattr(termios, f"B{rate}"): rate for rate in p.SUPPORTED_BAUDS
+                  if hasattr(termios, f"B{rate}")}
 SETTLE_S = 2.0  # [s] the plant is advanced this long after a move ends, then rests
 
 
@@ -334,8 +339,20 @@ class SimulatedCopleyDrive:
             if len(pending) > p.MAX_LINE_BYTES:  # noise without an end: drop it
                 pending = b""
 
+    def _host_baud(self) -> int | None:
+        """The rate the host set on its end of the line (the pty keeps its termios)."""
+        try:
+            speed = termios.tcgetattr(self._slave)[5]
+        except (termios.error, OSError):
+            return None
+        return _TERMIOS_BAUDS.get(speed)
+
     def _answer(self, line: bytes) -> tuple[bytes, int]:
         """The reply to one command line (b"" for none) and a new baud rate (0: same)."""
+        host = self._host_baud()
+        if host is not None and host != self.baud:
+            # On a cable the drive's UART would see framing errors, not a command.
+            return b"", 0
         with self._lock:
             if self._stalled:
                 return b"", 0

@@ -366,6 +366,8 @@ class CopleyDrive(HardwarePlugin):
         accepted = 0
         last_index = self._schedule.segment_count - 1
         for segment in segments[:take]:
+            if self._stopped:  # an emergency stop came from another thread mid-write
+                return WriteResult(ReturnType.ERROR, f"stopped ({self._stopped})", accepted)
             if self._z0_m is None:
                 if segment.index != 0:
                     return WriteResult(ReturnType.ERROR, f"the first segment written must be "
@@ -420,15 +422,14 @@ class CopleyDrive(HardwarePlugin):
             return Result.success()
         lines = (p.trajectory_command(0),
                  p.set_command(p.Register.DESIRED_STATE, p.DESIRED_STATE_DISABLED))
-        if link.lock.acquire(timeout=0.02):
-            try:
-                for line in lines:
-                    link._command_locked(line, 0.05)
-            except p.CopleyProtocolError as exc:
-                return Result.error(f"emergency stop sent, the drive did not confirm: {exc}")
-            finally:
-                link.lock.release()
-            return Result.success()
+        try:
+            for line in lines:
+                if link.try_command(line, timeout_s=0.05, lock_timeout_s=0.02) is None:
+                    break  # another call holds the line: stop it anyway (below)
+            else:
+                return Result.success()
+        except p.CopleyProtocolError as exc:
+            return Result.error(f"emergency stop sent, the drive did not confirm: {exc}")
         for line in lines:  # another call holds the line: stop it anyway
             link.blind_write(line)
         return Result.success()

@@ -98,6 +98,17 @@ class SerialLink:
             self._desync = True
             raise
 
+    def try_command(self, line: bytes, *, timeout_s: float,
+                    lock_timeout_s: float) -> protocol.Reply | None:
+        """Like :meth:`command` if the line is free within ``lock_timeout_s``; None if
+        another call holds it (the caller then decides, e.g. :meth:`blind_write`)."""
+        if not self.lock.acquire(timeout=lock_timeout_s):
+            return None
+        try:
+            return self._command_locked(line, timeout_s)
+        finally:
+            self.lock.release()
+
     def blind_write(self, line: bytes) -> None:
         """Write without waiting for the lock or a reply (an emergency stop)."""
         try:

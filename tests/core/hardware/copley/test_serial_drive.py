@@ -175,3 +175,14 @@ def test_a_port_with_no_drive_behind_it_fails_configure(rigid: ModelParams) -> N
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_a_drive_left_at_the_fast_rate_is_found_there(rigid: ModelParams,
+                                                      drive: SimulatedCopleyDrive) -> None:
+    first = configure(rigid, drive.port, baud=115200)
+    assert first.on_error() is CallbackReturn.SUCCESS  # closes without switching back
+    assert drive.baud == 115200
+    second = configure(rigid, drive.port, baud=115200)  # 9600 gets no answer: tries 115200
+    assert second.read().ok
+    assert second.on_cleanup() is CallbackReturn.SUCCESS
+    assert drive.baud == p.POWER_ON_BAUD
