@@ -9,6 +9,7 @@ motion with a message saying what happened.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import pytest
@@ -186,3 +187,36 @@ def test_a_drive_left_at_the_fast_rate_is_found_there(rigid: ModelParams,
     assert second.read().ok
     assert second.on_cleanup() is CallbackReturn.SUCCESS
     assert drive.baud == p.POWER_ON_BAUD
+
+
+def test_a_host_at_another_rate_gets_no_answer(drive: SimulatedCopleyDrive) -> None:
+    with serial.Serial(drive.port, 115200, timeout=0.3) as port:  # the drive is at 9600
+        port.write(p.get_command(p.Register.EVENT_STATUS))
+        assert port.read_until(b"\r") == b""
+        port.baudrate = 9600
+        port.write(p.get_command(p.Register.EVENT_STATUS))
+        assert port.read_until(b"\r").startswith(b"v ")
+
+
+def test_a_buffer_left_to_run_dry_is_an_underrun_and_a_clear_error(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+    plugin = configure(rigid, drive.port, baud=115200)
+    schedule, segments = plan_segments(plan, SEGMENT_S)
+    assert plugin.prepare_motion(schedule).ok
+    assert plugin.write(segments[:3]).accepted == 3  # 2 segments (20 ms) of motion
+    assert plugin.start_motion().ok
+    for _ in range(200):  # bounded wait until the drive has stopped (it runs dry)
+        if not drive.moving:
+            break
+        time.sleep(0.01)
+    assert drive.record.underruns == 1
+    status = plugin.buffer_status()
+    assert status.underruns == 1 and not status.motion_done
+    written = plugin.write(segments[3:])
+    assert not written.ok and written.accepted == 0
+    counts = ORIGIN_COUNTS + round((segments[3].position_m - segments[0].position_m)
+                                   * COUNTS_PER_M)
+    velocity = round(segments[3].velocity_m_per_s * COUNTS_PER_M * 10)
+    assert written.message == (f"point 3: the drive refused 's r0x115 10 {counts} {velocity}': "
+                               "error 23 (trajectory buffer underflow)")
+    assert plugin.on_deactivate() is CallbackReturn.SUCCESS
