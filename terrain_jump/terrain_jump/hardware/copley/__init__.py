@@ -10,7 +10,11 @@
 """
 
 from terrain_jump.hardware.copley.drive_sim import SimulatedCopleyDrive
-from terrain_jump.hardware.copley.link import SerialLinkBudget, check_serial_link
+from terrain_jump.hardware.copley.link import (
+    SerialLinkBudget,
+    check_serial_link,
+    shortest_segment_ms,
+)
 from terrain_jump.hardware.copley.plugin import CopleyConfigError, CopleyDrive, DriveFaultError
 from terrain_jump.hardware.copley.protocol import (
     ERROR_CODES,
@@ -32,4 +36,5 @@ __all__ = [
     "SerialLinkBudget",
     "SimulatedCopleyDrive",
     "check_serial_link",
+    "shortest_segment_ms",
 ]

@@ -103,7 +103,8 @@ def check_serial_link(schedule: SegmentSchedule, budget: SerialLinkBudget) -> Li
     ms = schedule.segment_duration_s * 1e3
     if utilisation <= 1.0 and prediction.dry_at_s is None:
         return LinkCheck(True, "", carried, required, prediction.min_fill, utilisation)
-    hint = _shortest_passing_ms(schedule, budget)
+    hint = shortest_segment_ms(schedule.duration_s, budget,
+                               first_ms=math.floor(schedule.segment_duration_s * 1e3) + 1)
     advice = (f"use segment_ms >= {hint}" if hint is not None
               else f"no segment time up to {protocol.MAX_SEGMENT_MS} ms passes: raise the baud "
                    f"rate")
@@ -123,13 +124,16 @@ def check_serial_link(schedule: SegmentSchedule, budget: SerialLinkBudget) -> Li
     return LinkCheck(False, message, carried, required, prediction.min_fill, utilisation)
 
 
-def _shortest_passing_ms(schedule: SegmentSchedule, budget: SerialLinkBudget) -> int | None:
-    first = max(1, math.floor(schedule.segment_duration_s * 1e3) + 1)
-    for ms in range(first, protocol.MAX_SEGMENT_MS + 1):
+def shortest_segment_ms(duration_s: float, budget: SerialLinkBudget, *,
+                        first_ms: int = 1) -> int | None:
+    """The shortest whole-millisecond segment time (from ``first_ms``) whose schedule over
+    ``duration_s`` the link feeds to the end; None if none up to 255 ms does. Its inverse
+    is the highest segment rate the link sustains for a jump that long."""
+    for ms in range(max(1, first_ms), protocol.MAX_SEGMENT_MS + 1):
         seg_s = ms * 1e-3
         if 1.0 / seg_s > budget.segments_per_s:
             continue
-        count = math.ceil(schedule.duration_s / seg_s - 1e-9) + 1
+        count = math.ceil(duration_s / seg_s - 1e-9) + 1
         if predict_fill(budget, count, seg_s).dry_at_s is None:
             return ms
     return None

@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import pytest
 
-from terrain_jump.hardware.copley.link import SerialLinkBudget, check_serial_link, predict_fill
+from terrain_jump.hardware.copley.link import (
+    SerialLinkBudget,
+    check_serial_link,
+    predict_fill,
+    shortest_segment_ms,
+)
 from terrain_jump.hardware.interface import SegmentSchedule
 
 
@@ -72,3 +77,11 @@ def test_the_fill_of_a_hand_counted_case() -> None:
     prediction = predict_fill(link, 5, 1.0)
     assert prediction.dry_at_s is None
     assert prediction.min_fill == 2  # while points were still to come (segment 1)
+
+
+def test_with_light_polling_the_shortest_segment_is_the_rate_limit() -> None:
+    # 11520 bytes/s over 36 bytes: 320 segments/s, so 1000/320 = 3.1 ms: 4 ms whole.
+    link = budget(115200, segment_bytes=36, pass_bytes=10, max_batch=32)
+    assert shortest_segment_ms(5.5, link) == 4
+    assert check_serial_link(SegmentSchedule(0.004, 1376, 5.5), link).ok
+    assert not check_serial_link(SegmentSchedule(0.003, 1835, 5.5), link).ok
