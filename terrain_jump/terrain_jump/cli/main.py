@@ -47,6 +47,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "terrain_jump.cli.demo",
     "terrain_jump.cli.bag",
     "terrain_jump.cli.report",
+    "terrain_jump.cli.drive_sim",
 )
 
 
