@@ -21,13 +21,11 @@ setup(
     zip_safe=True,
     maintainer="terrain_jump maintainers",
     maintainer_email="lab@example.org",
-    description="ROS 2 node serving the /execute_jump action (skeleton)",
+    description="ROS 2 node serving the /execute_jump action through a hardware plugin",
     license="Apache-2.0",
     entry_points={
-        # Add the node's executable here ("executor_node = executor_node.executor_node:main"), its
-        # params file to params/ (+ a symlink in executor_node/params/), and its NodeSpec
-        # to terrain_jump/terrain_jump/suite/profiles.py (terrain_bringup's launch file
-        # follows the profiles).
-        "console_scripts": [],
+        "console_scripts": [
+            f"executor_node = {PACKAGE}.executor_node:main",
+        ],
     },
 )

@@ -3,17 +3,23 @@
 ``terrain_jump.plan.Plan`` mirrors ``terrain_msgs/msg/JumpPlan`` field by
 field; the table below is the whole mapping (core name, message name), and a
 test checks that it covers every field of both, so adding a field to one and
-not the other fails loudly.
+not the other fails loudly. The executor's side: ExecuteJump results and
+feedback from the core's streamer, ActuatorState and camera samples as the
+batches of /actuator_state and /rod_track.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 from builtin_interfaces.msg import Time
-from terrain_msgs.msg import JumpPlan
+from terrain_msgs.action import ExecuteJump
+from terrain_msgs.msg import ActuatorStateBatch, JumpPlan, RodTrackBatch
 from terrain_msgs.srv import PlanJump
 
+from terrain_jump.hardware.interface import ActuatorState, CameraSamples
 from terrain_jump.plan import LANDING_ARRAYS, NODE_ARRAYS, Plan
 
 #: Plan field -> JumpPlan field, for every field but the stamp (converted
@@ -115,3 +121,70 @@ def plan_response(success: bool, message: str, plan: Plan | None) -> PlanJump.Re
     response.message = str(message)
     response.plan = plan_to_msg(plan) if plan is not None else JumpPlan()
     return response
+
+
+# --- the executor: ExecuteJump results and feedback, state and camera batches ----------
+
+
+def execute_result(stream: Any, plan_id: str) -> ExecuteJump.Result:
+    """An ExecuteJump result from the core's StreamResult (terrain_jump.execution)."""
+    result = ExecuteJump.Result()
+    status = str(stream.status)
+    result.success = status in ("succeeded", "dry_run")
+    result.status = status
+    result.message = str(stream.message)
+    result.plan_id = str(plan_id)
+    result.samples_sent = int(stream.segments_sent)
+    result.late_samples = int(stream.late_segments)
+    result.missed_samples = int(stream.missed_segments)
+    result.min_buffer_fill = max(int(stream.min_buffer_fill), 0)
+    result.buffer_depth = int(stream.buffer_depth)
+    result.max_lateness = _finite(stream.max_lateness_s)
+    result.lateness_p50 = _finite(stream.lateness_p50_s)
+    result.lateness_p99 = _finite(stream.lateness_p99_s)
+    result.duration = _finite(stream.duration_s)
+    return result
+
+
+def execute_feedback(feedback: Any) -> ExecuteJump.Feedback:
+    """An ExecuteJump feedback message from the streamer's feedback."""
+    msg = ExecuteJump.Feedback()
+    msg.progress = _finite(feedback.progress)
+    msg.elapsed = _finite(feedback.elapsed_s)
+    msg.samples_sent = int(feedback.segments_sent)
+    msg.commanded_position = _finite(feedback.commanded_position_m)
+    msg.measured_position = _finite(feedback.measured_position_m)
+    return msg
+
+
+def actuator_batch(
+    states: Sequence[ActuatorState], plan_id: str, start_unix_s: float
+) -> ActuatorStateBatch:
+    """ActuatorState samples as one batch; ``start_unix_s``: host time at the start of
+    motion (the stamp is that plus the first sample's time)."""
+    msg = ActuatorStateBatch()
+    msg.plan_id = str(plan_id)
+    msg.stamp = unix_to_time(max(start_unix_s + (states[0].time_s if states else 0.0), 0.0))
+    msg.time = [float(s.time_s) for s in states]
+    msg.z_d = [float(s.commanded_position_m) for s in states]
+    msg.actuator_position = [float(s.position_m) for s in states]
+    msg.actuator_velocity = [float(s.velocity_m_per_s) for s in states]
+    msg.motor_current = [float(s.current_a) for s in states]
+    return msg
+
+
+def rod_track_batch(samples: CameraSamples, plan_id: str, start_unix_s: float) -> RodTrackBatch:
+    """Camera samples as one RodTrackBatch (stamp as :func:`actuator_batch`)."""
+    msg = RodTrackBatch()
+    msg.plan_id = str(plan_id)
+    times = [float(t) for t in samples.time_s]
+    msg.stamp = unix_to_time(max(start_unix_s + (times[0] if times else 0.0), 0.0))
+    msg.time = times
+    msg.rod_height = [float(h) for h in samples.rod_height_m]
+    return msg
+
+
+def _finite(value: Any) -> float:
+    """A float for a message field (NaN / inf as 0: "not measured")."""
+    number = float(value)
+    return number if math.isfinite(number) else 0.0

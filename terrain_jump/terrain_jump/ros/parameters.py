@@ -1,13 +1,18 @@
 """The suite's nodes' parameter tables, as ROS-free data (nothing here imports rclpy).
 
-The planner node declares :data:`PLANNER_PARAMETERS` (through
-:mod:`terrain_jump.ros.node`), and ``terrain-jump launch`` / ``demo`` check
-``--params`` overrides against :data:`NODE_PARAMETERS` before any node starts
-(:func:`terrain_jump.suite.launcher.resolve_nodes`). Ranges and defaults come
-from :mod:`terrain_jump.planning.request`, their one source.
+The planner node declares :data:`PLANNER_PARAMETERS` and the executor node
+:func:`executor_parameters` (through :mod:`terrain_jump.ros.node`), and
+``terrain-jump launch`` / ``demo`` check ``--params`` overrides against
+:data:`NODE_PARAMETERS` before any node starts
+(:func:`terrain_jump.suite.launcher.resolve_nodes`). The planner's ranges and
+defaults come from :mod:`terrain_jump.planning.request`, their one source; a
+hardware plugin's come from its class's ``PARAMETERS``.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator, Mapping
 
 from terrain_jump.parameter_spec import ParameterSpec, check_parameter_table
 from terrain_jump.planning.request import (
@@ -70,7 +75,131 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
     ),
 ))
 
+#: The executor node's own parameters (executor_node/executor_node/executor_node.py
+#: declares them with every installed plugin's, see executor_parameters();
+#: params/executor_node.yaml documents them).
+EXECUTOR_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
+    ParameterSpec(
+        "plugin",
+        "sim",
+        "Hardware plugin driving the rig: an entry-point name of the "
+        "terrain_jump.hardware group (`sim` is the simulated rig, `loopback` mock "
+        "hardware). Its own parameters are '<plugin>.<name>'.",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "params_dir",
+        "",
+        "Directory with robot.yaml and terrains/*.yaml; empty: the repository's "
+        "params/ (terrain_jump.params.default_params_dir()).",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "terrain",
+        "poppy_seeds",
+        "Terrain the rig stands on (a terrain profile name): a plan made for another "
+        "terrain or parameter set is refused unless the goal sets allow_other_rig.",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "auto_activate",
+        True,
+        "true: configure and activate the hardware at start-up, so the node serves "
+        "without a lifecycle manager; false: wait for `ros2 lifecycle set`.",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "watchdog_timeout_s",
+        0.5,
+        "[s] A plugin call that has not returned after this long marks the plugin "
+        "stalled: the motion is stopped (emergency stop) and the goal aborted.",
+        read_only=True,
+        float_range=(0.01, 30.0),
+    ),
+    ParameterSpec(
+        "state_batch_rate_hz",
+        50.0,
+        "[Hz] How often actuator states (and camera samples) are published as a batch "
+        "on /actuator_state (/rod_track) while a jump runs.",
+        float_range=(1.0, 1000.0),
+    ),
+    ParameterSpec(
+        "state_batch_max_samples",
+        2000,
+        "[-] Largest batch: a batch is published early when it holds this many samples.",
+        int_range=(1, 100_000),
+    ),
+))
+
+
+def prefixed(plugin_name: str, specs: tuple[ParameterSpec, ...]) -> tuple[ParameterSpec, ...]:
+    """A plugin's parameter table as the executor declares it: '<plugin>.<name>',
+    read-only (the plugin reads them once, at configure)."""
+    return tuple(
+        dataclasses.replace(spec, name=f"{plugin_name}.{spec.name}", read_only=True)
+        for spec in specs
+    )
+
+
+def plugin_parameter_tables() -> dict[str, tuple[ParameterSpec, ...]]:
+    """Every installed plugin's own parameters by plugin name (its class's PARAMETERS).
+
+    A plugin whose entry point does not load is left out here: the node says why
+    when it is the one configured (HardwareComponent.configure).
+    """
+    from terrain_jump.errors import TerrainJumpError
+    from terrain_jump.hardware import registry
+
+    tables: dict[str, tuple[ParameterSpec, ...]] = {}
+    for name in registry.installed_plugins():
+        try:
+            cls = registry.load_plugin_class(name)
+        except (TerrainJumpError, ImportError):
+            continue
+        tables[name] = tuple(cls.PARAMETERS)
+    return tables
+
+
+def executor_parameters(
+    plugin_tables: Mapping[str, tuple[ParameterSpec, ...]] | None = None,
+) -> tuple[ParameterSpec, ...]:
+    """The executor node's whole table: its own, then each plugin's under '<plugin>.'.
+
+    Every installed plugin's parameters are declared (not only the configured
+    one's), so params/executor_node.yaml can hold a section per plugin and
+    switching ``plugin`` needs no edit of the file.
+    """
+    tables = plugin_parameter_tables() if plugin_tables is None else plugin_tables
+    specs = list(EXECUTOR_PARAMETERS)
+    for name in sorted(tables):
+        specs.extend(prefixed(name, tables[name]))
+    return check_parameter_table(specs)
+
+
+class _NodeTables(Mapping[str, tuple[ParameterSpec, ...]]):
+    """NODE_PARAMETERS: the executor's table is built on first use (it loads the
+    installed plugins' classes, which importing this module must not do)."""
+
+    _names = ("planner_node", "executor_node")
+
+    def __init__(self) -> None:
+        self._executor: tuple[ParameterSpec, ...] | None = None
+
+    def __getitem__(self, key: str) -> tuple[ParameterSpec, ...]:
+        if key == "planner_node":
+            return PLANNER_PARAMETERS
+        if key == "executor_node":
+            if self._executor is None:
+                self._executor = executor_parameters()
+            return self._executor
+        raise KeyError(key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
 #: Parameter tables by executable (``NodeSpec.executable`` of the profiles).
-NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
-    "planner_node": PLANNER_PARAMETERS,
-}
+NODE_PARAMETERS: Mapping[str, tuple[ParameterSpec, ...]] = _NodeTables()

@@ -180,7 +180,7 @@ def _check_values(where: str, section: str, node: str, values: Mapping[Any, Any]
                   table: Sequence[ParameterSpec]) -> None:
     """Check one section's values against a node's parameter table (see above)."""
     specs = {spec.name: spec for spec in table}
-    for key, value in values.items():
+    for key, value in _flattened(values).items():
         if str(key) in ROS_BUILTIN_PARAMETERS:
             if not isinstance(value, bool):
                 raise LaunchError(
@@ -199,6 +199,19 @@ def _check_values(where: str, section: str, node: str, values: Mapping[Any, Any]
             raise LaunchError(
                 f"params file {where}: {section}.ros__parameters.{key}: {reason}"
             )
+
+
+def _flattened(values: Mapping[Any, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested mappings as ROS reads them: ``{sim: {seed: 1}}`` is the parameter
+    ``sim.seed`` (a hardware plugin's parameters sit under its name)."""
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            flat.update(_flattened(value, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
 
 
 def resolve_nodes(

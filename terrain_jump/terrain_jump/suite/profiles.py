@@ -43,12 +43,13 @@ class Profile:
 
 SIM_NODES: tuple[NodeSpec, ...] = (
     NodeSpec("planner_node", "planner_node", "planner_node", "planner_node.yaml"),
+    NodeSpec("executor_node", "executor_node", "executor_node", "executor_node.yaml"),
 )
 
 PROFILES: dict[str, Profile] = {
     "sim": Profile(
         "sim",
-        "the suite with the simulated actuator and terrain (no hardware)",
+        "the suite with the simulated rig (planner, executor with the sim plugin; no hardware)",
         SIM_NODES,
     ),
     "lab": Profile(

@@ -1,0 +1,1 @@
+../../params/executor_node.yaml

@@ -1,0 +1,33 @@
+# Parameters of the executor node (executor_node/executor_node/executor_node.py).
+# ROS 2 parameter file: `ros2 run executor_node executor_node --ros-args
+# --params-file params/executor_node.yaml`; `terrain-jump launch` passes it.
+# Every value is checked at start-up (types and ranges; so is every override
+# given to `terrain-jump launch --params`); an unknown key stops the node with a
+# message naming it. The hardware plugin's own parameters sit under its name
+# (`sim:` below is the parameter sim.servo_rate_hz and so on); the names each
+# plugin takes are its class's PARAMETERS (`ros2 param list /executor_node`).
+executor_node:
+  ros__parameters:
+    # Hardware plugin (an entry point of the terrain_jump.hardware group):
+    # sim = the simulated rig (with its camera), loopback = mock hardware.
+    # An unknown name stops the node with the list of installed plugins. Read-only.
+    plugin: sim
+    # Directory holding robot.yaml and terrains/*.yaml. "" = this repository's
+    # params/. Read-only.
+    params_dir: ""
+    # The terrain the rig stands on. A plan made for another terrain, or with
+    # another parameter set than robot.yaml + this terrain, is refused unless
+    # the goal sets allow_other_rig. Read-only.
+    terrain: poppy_seeds
+    # true: configure and activate the hardware at start-up (no lifecycle
+    # manager needed); false: the node waits in UNCONFIGURED for
+    # `ros2 lifecycle set /executor_node configure` / `activate`. Read-only.
+    auto_activate: true
+    # [s] a plugin call that has not returned after this long is a stalled
+    # plugin: emergency stop, the goal is aborted. Range 0.01..30. Read-only.
+    watchdog_timeout_s: 0.5
+    # [Hz] batches per second on /actuator_state and /rod_track during a jump.
+    # Range 1..1000.
+    state_batch_rate_hz: 50.0
+    # [-] a batch is published early when it holds this many samples. Range 1..100000.
+    state_batch_max_samples: 2000
