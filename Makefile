@@ -53,7 +53,8 @@ demo: setup
 	@$(MAKE) --no-print-directory demo-run
 
 # The demo job itself: launch the sim suite, plan 60 mm on poppy seeds and on
-# rigid ground over DDS, simulate the plans, table + plots in out/demo/.
+# rigid ground over DDS, jump on the simulated rig (/execute_jump), simulate the
+# plans, table + plots in out/demo/
 demo-run:
 	$(VENV)/bin/terrain-jump demo
 

@@ -5,12 +5,15 @@
    temporary directory;
 2. asks the running planner node over DDS (``/plan_jump``) for the same apex
    height on poppy seeds and on rigid ground;
-3. stops the suite cleanly (SIGINT to every node, as Ctrl-C would);
-4. executes each returned plan in the core's forward simulator on its own
+3. executes the poppy-seeds plan on the simulated rig through the executor
+   node (``/execute_jump``), the hop height as the rig's camera saw it on
+   ``/rod_track``;
+4. stops the suite cleanly (SIGINT to every node, as Ctrl-C would);
+5. executes each returned plan in the core's forward simulator on its own
    terrain, and the rigid-ground plan also on poppy seeds (the paper's
    control group: a plan that ignores the terrain falls short);
-5. prints a table (target, predicted, simulated hop, error, solve time) and
-   writes plots and the plans to ``out/demo/``.
+6. prints a table (target, predicted, simulated hop, error, solve time), the
+   jump on the sim rig, and writes plots and the plans to ``out/demo/``.
 
 The suite runs in the main thread (the launcher handles signals there); the
 requests run in a worker thread with their own rclpy context. Ctrl-C stops
@@ -67,6 +70,21 @@ class Asked:
 
 
 @dataclass
+class Jumped:
+    """The demo's jump on the simulated rig (/execute_jump)."""
+
+    plan_id: str
+    success: bool
+    status: str
+    message: str
+    hop_height_m: float | None  # as the rig's camera saw it on /rod_track
+    segments_sent: int
+    late_segments: int
+    min_buffer_fill: int
+    buffer_depth: int
+
+
+@dataclass
 class Row:
     """One simulated execution of a returned plan."""
 
@@ -106,11 +124,13 @@ The suite end to end, with real results only:
      its own, logging to a new directory;
   2. asks the running planner over DDS (/plan_jump) for the same apex height on
      poppy seeds and on rigid ground;
-  3. stops the suite (as Ctrl-C would);
-  4. simulates each plan on its own terrain, and the rigid-ground plan also on
+  3. executes the poppy-seeds plan on the simulated rig (/execute_jump, the sim
+     plugin), the hop height as the rig's camera saw it (/rod_track);
+  4. stops the suite (as Ctrl-C would);
+  5. simulates each plan on its own terrain, and the rigid-ground plan also on
      poppy seeds (the paper's control group: a plan that ignores the terrain
      falls short);
-  5. prints a table (target, predicted, simulated hop, error, solve time) and
+  6. prints a table (target, predicted, simulated hop, error, solve time) and
      writes the plans and plots to --out-dir.
 
 Ctrl-C stops the suite and the demo (exit 130). Exit code: 0 done, 1 a plan
@@ -123,7 +143,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
     parser = subparsers.add_parser(
         "demo",
-        help="the main job end to end: launch the suite, plan over DDS, simulate, plot",
+        help="the main job end to end: launch the suite, plan over DDS, jump on the sim rig, simulate, plot",
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -159,8 +179,34 @@ def _error(text: str) -> int:
     return report_error(PROG, text)
 
 
-def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Event], list[Asked]]:
-    def job(suite_down: threading.Event) -> list[Asked]:
+DemoJob = Callable[[threading.Event], tuple[list[Asked], Jumped | None]]
+
+
+def _jump_on_the_rig(asked: list[Asked], args: argparse.Namespace, domain: int,
+                     suite_down: threading.Event) -> Jumped | None:
+    """Execute the poppy-seeds plan on the sim rig (the executor's terrain)."""
+    from terrain_jump.ros import conversions
+    from terrain_jump.ros.clients import ExecuteJumpClient
+
+    plan = next((a.plan for a in asked if a.success and a.terrain == "poppy_seeds"), None)
+    if plan is None:
+        return None
+    with ExecuteJumpClient(node_name="terrain_jump_demo_jump", domain=domain) as client:
+        say("waiting for /execute_jump ...")
+        client.wait_for_server(args.timeout, should_stop=suite_down.is_set)
+        say(f"executing {plan.id} on the simulated rig (/execute_jump) ...")
+        out = client.execute(client.goal(conversions.plan_to_msg(plan)), args.timeout + 60.0,
+                             should_stop=suite_down.is_set)
+    r = out.result
+    hop = out.hop_height_m
+    say(f"  {r.status}: {r.message}; camera: "
+        f"{'no samples' if hop is None else f'hop {hop * 1e3:.2f} mm'}")
+    return Jumped(plan.id, out.success, r.status, r.message, hop, r.samples_sent,
+                  r.late_samples, r.min_buffer_fill, r.buffer_depth)
+
+
+def _ask_both(args: argparse.Namespace, domain: int) -> DemoJob:
+    def job(suite_down: threading.Event) -> tuple[list[Asked], Jumped | None]:
         from terrain_jump.ros.clients import PlanJumpClient, answer_timeout_s
         from terrain_jump.ros.harness import check_single_server
 
@@ -182,7 +228,7 @@ def _ask_both(args: argparse.Namespace, domain: int) -> Callable[[threading.Even
                     f"(round trip {r.round_trip_s * 1e3:.0f} ms)")
                 asked.append(Asked(terrain, args.height, r.success, r.message,
                                    r.round_trip_s, r.plan() if r.success else None))
-        return asked
+        return asked, _jump_on_the_rig(asked, args, domain, suite_down)
 
     return job
 
@@ -314,7 +360,7 @@ def run(args: argparse.Namespace) -> int:
     clean = run_.launcher_exit == 0
     say(f"suite {'stopped cleanly' if clean else 'did NOT stop cleanly'} "
         f"({time.monotonic() - started:.1f} s after start; logs: {run_.run_dir})")
-    asked: list[Asked] = run_.result or []
+    asked, jumped = run_.result or ([], None)
 
     try:
         results = _simulate_all(asked)
@@ -335,6 +381,16 @@ def run(args: argparse.Namespace) -> int:
                   f"the rod rose at most {r.extra['max_rod_rise_m'] * 1e3:.1f} mm above rest")
     print("error = (simulated - target) / target; IPOPT = the plan's reported solve time; "
           "round trip = request to response over DDS")
+    if jumped is not None:
+        hop = ("no camera samples" if jumped.hop_height_m is None
+               else f"{jumped.hop_height_m * 1e3:.2f} mm")
+        print(f"\njump on the simulated rig (/execute_jump, sim plugin, poppy seeds): "
+              f"{jumped.status}, hop height {hop} as its camera saw it (target "
+              f"{args.height * 1e3:.1f} mm); {jumped.segments_sent} segments, "
+              f"{jumped.late_segments} late, buffer at least {jumped.min_buffer_fill} of "
+              f"{jumped.buffer_depth}")
+        if not jumped.success:
+            print(f"  {jumped.message}")
     for p in written:
         print(f"wrote {p}")
     if args.json:
@@ -351,6 +407,13 @@ def run(args: argparse.Namespace) -> int:
                       "solve_time_s": r.solve_time_s, "iterations": r.iterations,
                       "warm_start_from": r.warm_start_from, **r.extra} for r in rows],
             "files": [str(p) for p in written],
+            "rig_jump": None if jumped is None else {
+                "plan_id": jumped.plan_id, "success": jumped.success, "status": jumped.status,
+                "message": jumped.message, "hop_height_m": jumped.hop_height_m,
+                "segments_sent": jumped.segments_sent, "late_segments": jumped.late_segments,
+                "min_buffer_fill": jumped.min_buffer_fill, "buffer_depth": jumped.buffer_depth,
+            },
         }, indent=1))
-    ok = clean and len(asked) == len(TERRAINS) and all(a.success for a in asked)
+    ok = (clean and len(asked) == len(TERRAINS) and all(a.success for a in asked)
+          and jumped is not None and jumped.success)
     return EXIT_OK if ok else EXIT_FAILED

@@ -44,6 +44,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "terrain_jump.cli.bench",
     "terrain_jump.cli.launch",
     "terrain_jump.cli.call",
+    "terrain_jump.cli.jump",
     "terrain_jump.cli.demo",
 )
 

@@ -2,8 +2,9 @@
 
 * :class:`PlanJumpClient`: ``/plan_jump`` (``terrain_msgs/srv/PlanJump``), used by
   ``terrain-jump call plan``, ``terrain-jump demo`` and ``bench/bench_service.py``;
-* the ``/execute_jump`` action client (``terrain_msgs/action/ExecuteJump``) goes
-  here too, with the executor node.
+* :class:`ExecuteJumpClient`: the ``/execute_jump`` action
+  (``terrain_msgs/action/ExecuteJump``), with what the rig's camera published on
+  ``/rod_track`` during the jump; used by ``terrain-jump jump`` and the demo.
 
 Each client creates its own rclpy Context without signal handlers, so it can
 run in a worker thread while the launcher owns the main thread's signals.
@@ -21,10 +22,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
-from terrain_msgs.msg import JumpPlan
+from terrain_msgs.action import ExecuteJump
+from terrain_msgs.msg import JumpPlan, RodTrackBatch
 from terrain_msgs.srv import PlanJump
 
 from terrain_jump import topics
@@ -32,7 +36,7 @@ from terrain_jump.errors import TerrainJumpError
 from terrain_jump.plan import Plan
 from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S, SOLVES_PER_REQUEST
 from terrain_jump.ros import conversions
-from terrain_jump.ros.qos import plan_jump_qos
+from terrain_jump.ros.qos import plan_jump_qos, qos_profile
 
 
 class NoServiceError(TerrainJumpError, RuntimeError):
@@ -218,6 +222,213 @@ class PlanJumpClient:
     def close(self) -> None:
         """Destroy the client node and shut its context down."""
         try:
+            self._executor.shutdown(timeout_sec=1.0)
+            self._node.destroy_node()
+        finally:
+            if self._context.ok():
+                rclpy.shutdown(context=self._context)
+
+
+# --- /execute_jump -------------------------------------------------------------------
+
+#: GoalStatus code -> word, for messages.
+GOAL_STATUS_NAMES = {
+    GoalStatus.STATUS_UNKNOWN: "unknown", GoalStatus.STATUS_ACCEPTED: "accepted",
+    GoalStatus.STATUS_EXECUTING: "executing", GoalStatus.STATUS_CANCELING: "canceling",
+    GoalStatus.STATUS_SUCCEEDED: "succeeded", GoalStatus.STATUS_CANCELED: "canceled",
+    GoalStatus.STATUS_ABORTED: "aborted",
+}
+
+
+def no_executor_message(domain: int | None = None) -> str:
+    """What to say when nothing serves /execute_jump."""
+    domain = domain_id() if domain is None else domain
+    return (
+        f"no {topics.EXECUTE_JUMP_ACTION} action server on ROS_DOMAIN_ID={domain} "
+        f"(is `terrain-jump launch` running, with the executor?)"
+    )
+
+
+@dataclass
+class ExecuteOutcome:
+    """One finished /execute_jump goal and what the camera saw meanwhile."""
+
+    result: Any  # terrain_msgs.action.ExecuteJump.Result
+    goal_status: int  # action_msgs/GoalStatus code
+    round_trip_s: float  # goal sent to result here
+    rod_time_s: list[float]  # /rod_track samples of this plan [s since the start of motion]
+    rod_height_m: list[float]  # [m] above the rest height
+    feedback_count: int = 0
+
+    @property
+    def success(self) -> bool:
+        return bool(self.result.success)
+
+    @property
+    def message(self) -> str:
+        return str(self.result.message)
+
+    @property
+    def hop_height_m(self) -> float | None:
+        """Highest rise of the ball the camera reported during the jump (None: no samples)."""
+        return max(self.rod_height_m) if self.rod_height_m else None
+
+
+class ExecuteJumpClient:
+    """An /execute_jump action client on its own rclpy Context (no signal handlers),
+    listening to /rod_track so it can say how high the rig hopped.
+
+    ``close()`` (or ``with``) shuts its context down.
+    """
+
+    ExecuteJump = ExecuteJump
+    vanish_grace_s: float = 2.0
+
+    def __init__(
+        self, *, node_name: str = "terrain_jump_executor_client", domain: int | None = None
+    ) -> None:
+        self.domain = domain_id() if domain is None else domain
+        self._context = Context()
+        rclpy.init(
+            context=self._context, domain_id=self.domain,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        self._node = rclpy.create_node(node_name, context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+        self._client = ActionClient(self._node, ExecuteJump, topics.EXECUTE_JUMP_ACTION)
+        self._tracks: list[Any] = []
+        self._track_sub = self._node.create_subscription(
+            RodTrackBatch, topics.ROD_TRACK_TOPIC, self._tracks.append,
+            qos_profile(topics.ROD_TRACK_QOS),
+        )
+
+    def __enter__(self) -> ExecuteJumpClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def wait_for_server(
+        self, timeout_s: float, *, should_stop: Callable[[], bool] | None = None,
+        camera_wait_s: float = 2.0,
+    ) -> None:
+        """Wait until /execute_jump is served (NoServiceError after ``timeout_s``), then
+        up to ``camera_wait_s`` for the executor's /rod_track publisher, so the camera's
+        first samples of the jump are not lost to discovery."""
+        deadline = time.monotonic() + timeout_s
+        while not self._client.server_is_ready():
+            if should_stop is not None and should_stop():
+                raise NoServiceError("stopped while waiting for the action server")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise NoServiceError(no_executor_message(self.domain))
+            self._executor.spin_once(timeout_sec=min(0.1, left))
+        camera_deadline = time.monotonic() + camera_wait_s
+        while (self._track_sub.get_publisher_count() == 0
+               and time.monotonic() < camera_deadline):
+            self._executor.spin_once(timeout_sec=0.05)
+
+    def goal(
+        self, plan: JumpPlan | None = None, *, plan_id: str = "", dry_run: bool = False,
+        allow_other_rig: bool = False, plugin: str = "",
+    ) -> Any:
+        """An ExecuteJump goal: a plan message, or the id of the latest on /jump_plan."""
+        return ExecuteJump.Goal(
+            plan=plan if plan is not None else JumpPlan(), plan_id=str(plan_id),
+            dry_run=bool(dry_run), allow_other_rig=bool(allow_other_rig), plugin=str(plugin),
+        )
+
+    def _wait_step(self, deadline: float, should_stop: Callable[[], bool] | None,
+                   what: str) -> None:
+        """One bounded spin while waiting for ``what``; NoServiceError when the server has
+        left the graph for ``vanish_grace_s`` (discovery may blink), at the deadline, or
+        when ``should_stop()``."""
+        now = time.monotonic()
+        if self._client.server_is_ready():
+            self._gone_since = None
+        elif self._gone_since is None:
+            self._gone_since = now
+        elif now - self._gone_since >= self.vanish_grace_s:
+            self._gone_since = None
+            raise NoServiceError(
+                f"{topics.EXECUTE_JUMP_ACTION} on ROS_DOMAIN_ID={self.domain} went away "
+                f"before {what} (the executor node stopped or died)")
+        if now >= deadline:
+            raise NoServiceError(
+                f"{topics.EXECUTE_JUMP_ACTION} on ROS_DOMAIN_ID={self.domain}: no {what} "
+                f"in time")
+        if should_stop is not None and should_stop():
+            raise NoServiceError(f"stopped while waiting for {what}")
+        self._executor.spin_once(timeout_sec=0.05)
+
+    _gone_since: float | None = None
+
+    def execute(
+        self,
+        goal: Any,
+        timeout_s: float,
+        *,
+        on_feedback: Callable[[Any], None] | None = None,
+        should_stop: Callable[[], bool] | None = None,
+        cancel_after_s: float | None = None,
+    ) -> ExecuteOutcome:
+        """Send a goal and wait for its result (NoServiceError on time-out or when the
+        server vanishes). KeyboardInterrupt or ``cancel_after_s`` (since acceptance)
+        cancel the goal and still wait for its (canceled) result."""
+        feedbacks = [0]
+
+        def feedback(msg: Any) -> None:
+            feedbacks[0] += 1
+            if on_feedback is not None:
+                on_feedback(msg.feedback)
+
+        start = time.perf_counter()
+        deadline = time.monotonic() + timeout_s
+        del self._tracks[:]
+        send = self._client.send_goal_async(goal, feedback_callback=feedback)
+        self._gone_since = None
+        while not send.done():
+            self._wait_step(deadline, should_stop, "an answer to the goal")
+        handle = send.result()
+        if not handle.accepted:
+            raise NoServiceError(f"{topics.EXECUTE_JUMP_ACTION} rejected the goal")
+        accepted_at = time.monotonic()
+        result_future = handle.get_result_async()
+        canceled = False
+        while not result_future.done():
+            try:
+                since_s = time.monotonic() - accepted_at
+                due = cancel_after_s is not None and since_s >= cancel_after_s
+                if due and not canceled:
+                    canceled = True
+                    handle.cancel_goal_async()
+                self._wait_step(deadline, should_stop, "the result")
+            except KeyboardInterrupt:
+                if canceled:
+                    raise
+                canceled = True
+                handle.cancel_goal_async()  # the rig stops in a safe state
+        elapsed = time.perf_counter() - start
+        outcome = result_future.result()
+        # The camera's last batch may trail the result by a batch period.
+        settle = time.monotonic() + 0.3
+        while time.monotonic() < settle:
+            self._executor.spin_once(timeout_sec=0.05)
+        plan_id = str(outcome.result.plan_id)
+        times: list[float] = []
+        heights: list[float] = []
+        for batch in self._tracks:
+            if not plan_id or batch.plan_id == plan_id:
+                times.extend(float(t) for t in batch.time)
+                heights.extend(float(h) for h in batch.rod_height)
+        return ExecuteOutcome(outcome.result, int(outcome.status), elapsed, times, heights,
+                              feedbacks[0])
+
+    def close(self) -> None:
+        """Destroy the client node and shut its context down."""
+        try:
+            self._client.destroy()
             self._executor.shutdown(timeout_sec=1.0)
             self._node.destroy_node()
         finally:
