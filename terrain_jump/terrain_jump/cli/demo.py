@@ -143,7 +143,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
     parser = subparsers.add_parser(
         "demo",
-        help="the main job end to end: launch the suite, plan over DDS, jump on the sim rig, simulate, plot",
+        help="the main job end to end: launch the suite, plan over DDS, jump on the sim "
+             "rig, simulate, plot",
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
