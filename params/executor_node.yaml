@@ -31,3 +31,19 @@ executor_node:
     state_batch_rate_hz: 50.0
     # [-] a batch is published early when it holds this many samples. Range 1..100000.
     state_batch_max_samples: 2000
+    # The sim plugin's own parameters (terrain_jump.hardware.sim.SimRig.PARAMETERS;
+    # the rest keep their defaults): the simulated amplifier and the rig's camera.
+    sim:
+      # [Hz] the drive's servo rate, the plant's step. Range 100..20000.
+      servo_rate_hz: 3000
+      # true: paced on the wall clock like the real rig; false: as fast as the
+      # segments come (tests).
+      realtime: true
+      # [ms] segment duration the executor streams (any whole ms). Range 1..255.
+      segment_ms: 2
+      # [Hz] frame rate of the camera tracking the ball on /rod_track.
+      camera_rate_hz: 1000
+      # [px] std of the tracker's noise, before rounding to pixels (1e-4 m each).
+      camera_noise_px: 0.5
+      # seed of the noise generators.
+      seed: 0

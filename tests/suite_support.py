@@ -33,8 +33,20 @@ class Suite:
         self.proc, self.logs, self.out = proc, logs, out
 
     def planner_log(self) -> str:
-        p = self.logs / "latest" / "planner_node.log"
+        return self.node_log("planner_node")
+
+    def node_log(self, node: str) -> str:
+        p = self.logs / "latest" / f"{node}.log"
         return p.read_text(errors="replace") if p.exists() else ""
+
+    def wait_ready(self, node: str, timeout_s: float = 60.0) -> None:
+        """Wait for a node's "ready:" line (AssertionError if the launcher ends first)."""
+        deadline = time.monotonic() + timeout_s
+        while "ready:" not in self.node_log(node):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"{node} never ready:\n{self.out.read_text()}\n"
+                                     f"{self.node_log(node)}")
+            time.sleep(0.2)
 
     def planner_pid(self) -> int | None:
         for line in self.out.read_text(errors="replace").splitlines():
@@ -44,12 +56,18 @@ class Suite:
 
 
 def start_suite(tmp: Path, planner_params: dict[str, object], *,
-                ready_timeout_s: float = 60.0, env: dict[str, str] | None = None) -> Suite:
+                ready_timeout_s: float = 60.0, env: dict[str, str] | None = None,
+                executor_params: dict[str, object] | None = None) -> Suite:
     """Launch the sim suite with a planner_node override file; wait until it is ready.
-    ``env``: variables added to the fresh shell's environment (the nodes inherit them)."""
+    ``env``: variables added to the fresh shell's environment (the nodes inherit them);
+    ``executor_params``: the executor_node's overrides (nested maps for a plugin's)."""
+    import yaml
+
     override = tmp / "override.yaml"
-    body = "".join(f"    {k}: {v!r}\n" for k, v in planner_params.items())
-    override.write_text(f"planner_node:\n  ros__parameters:\n{body}", encoding="utf-8")
+    sections: dict[str, object] = {"planner_node": {"ros__parameters": dict(planner_params)}}
+    if executor_params:
+        sections["executor_node"] = {"ros__parameters": dict(executor_params)}
+    override.write_text(yaml.safe_dump(sections), encoding="utf-8")
     out_path = tmp / "launch.out"
     with out_path.open("w") as out:
         proc = subprocess.Popen(
@@ -137,3 +155,30 @@ class PlannerProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=15)
+
+
+class ExecutorProcess(PlannerProcess):
+    """The real executor node as a process of its own (no launcher), logging to a file.
+
+    ``params``: its parameter overrides (a plugin's as a nested map, ``{"sim":
+    {"realtime": False}}``); ``env``: variables added to a fresh shell's environment.
+    """
+
+    def __init__(self, tmp: Path, params: dict[str, object] | None = None, *,  # noqa: D107
+                 env: dict[str, str] | None = None, name: str = "executor") -> None:
+        import yaml
+
+        from terrain_jump.suite import launcher, workspace
+
+        self.params_file = tmp / f"{name}.yaml"
+        self.params_file.write_text(
+            yaml.safe_dump({"executor_node": {"ros__parameters": dict(params or {})}}),
+            encoding="utf-8")
+        ros_env = workspace.ros_environment(base=bare_env() | (env or {}))
+        exe = launcher.find_executable("executor_node", "executor_node", ros_env)
+        self.log = tmp / f"{name}.log"
+        with self.log.open("w") as out:
+            self.proc = subprocess.Popen(
+                [str(exe), "--ros-args", "--params-file", str(self.params_file)],
+                stdout=out, stderr=subprocess.STDOUT, env=ros_env, text=True,
+            )

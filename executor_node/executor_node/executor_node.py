@@ -143,7 +143,7 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
             self._auto_activate()
         self.get_logger().info(
             f"ready: serving {topics.EXECUTE_JUMP_ACTION} with plugin {self._plugin_name!r} "
-            f"on {self._terrain} (hardware {self._hardware_state()}); publishing "
+            f"on {self._terrain} (hardware {self.hardware_state()}); publishing "
             f"{topics.ACTUATOR_STATE_TOPIC}"
             + (f" and {topics.ROD_TRACK_TOPIC}" if self._camera() is not None else "")
         )
@@ -237,7 +237,8 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
         self.get_logger().error(f"lifecycle error in {state.label}: {self._last_transition}")
         return TransitionCallbackReturn.SUCCESS  # back to unconfigured
 
-    def _hardware_state(self) -> str:
+    def hardware_state(self) -> str:
+        """The hardware component's lifecycle state in words ('unconfigured' before any)."""
         return "unconfigured" if self._component is None else str(self._component.state)
 
     def _camera(self) -> Any:
@@ -333,7 +334,7 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
             self.get_logger().warning(f"execute_jump {what}: rejected: {why}")
             return self._result("rejected", why, what), "abort"
         job.plan_id = plan.id
-        hw = self._hardware_state()
+        hw = self.hardware_state()
         if self._executor is None or hw != HwState.ACTIVE:
             why = (f"the hardware ({self._plugin_name}) is {hw}, not active: "
                    f"`ros2 lifecycle set /{self.get_name()} configure` and `activate` "
