@@ -26,8 +26,8 @@ published in batches on /actuator_state, and the camera's samples on
 /rod_track when the plugin is a camera (the ``sim`` rig is). Cancel ends the
 motion with an emergency stop and a safe state (``canceled``). After a fault
 (the plugin's error, a stalled plugin caught by the watchdog) the goal is
-aborted with the reason and the hardware deactivated and activated again, so
-the node keeps serving.
+aborted with the reason and the hardware deactivated and activated again (by
+the Executor), so the node keeps serving.
 
 Signals: SIGINT / SIGTERM cancel the jump in progress (the rig stops safely),
 deactivate and shut the hardware down, exit code 0 (terrain_jump.ros.node.run_node).
@@ -66,8 +66,6 @@ NODE_NAME = "executor_node"
 FEEDBACK_RATE_HZ = 20.0
 #: How long stop() waits for a canceled jump to reach its safe state [s].
 STOP_WAIT_S = 3.0
-#: Statuses that say nothing went wrong with the hardware (no recovery needed).
-_CLEAN_STATUSES = frozenset({"succeeded", "dry_run", "rejected", "busy", "canceled"})
 
 
 @dataclass
@@ -116,6 +114,13 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
         self._model = self._load_model()
         self._component: Any = None
         self._executor: Any = None
+        if self.get_parameter("auto_activate").value:
+            # Before anything is served: a rig that cannot start must not look like one.
+            try:
+                self._auto_activate()
+            except StartupError:
+                self.destroy_node()
+                raise
 
         self._state_pub = self.create_publisher(
             ActuatorStateBatch, topics.ACTUATOR_STATE_TOPIC,
@@ -139,8 +144,6 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
             cancel_callback=self._on_cancel,
             callback_group=ReentrantCallbackGroup(),
         )
-        if self.get_parameter("auto_activate").value:
-            self._auto_activate()
         self.get_logger().info(
             f"ready: serving {topics.EXECUTE_JUMP_ACTION} with plugin {self._plugin_name!r} "
             f"on {self._terrain} (hardware {self.hardware_state()}); publishing "
@@ -345,17 +348,30 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
                    f"{self._plugin_name!r} (start it with plugin:={goal.plugin.strip()})")
             return self._result("rejected", why, plan.id), "abort"
         self.log_info(f"execute_jump {plan.id}: {'dry run' if goal.dry_run else 'executing'}")
-        stream = self._executor.execute(
-            plan, dry_run=bool(goal.dry_run), cancel=job.cancel,
-            on_feedback=lambda fb: self._feedback(goal_handle, job, fb),
-            on_states=self._on_states, allow_other_rig=bool(goal.allow_other_rig),
-        )
+        from terrain_jump.execution.outcome import ExecutorBusyError, PlanRejectedError
+
+        other_rig = bool(goal.allow_other_rig)
+        try:
+            # The Executor brings the drive to a safe state after any stop and re-arms it.
+            stream = self._executor.execute(
+                plan, dry_run=bool(goal.dry_run), cancel=job.cancel,
+                on_feedback=lambda fb: self._feedback(goal_handle, job, fb),
+                on_states=self._on_states, terrain_override=other_rig,
+                parameters_override=other_rig,
+            )
+        except PlanRejectedError as exc:
+            self.get_logger().warning(f"execute_jump {plan.id}: rejected: {exc}")
+            return self._result("rejected", str(exc), plan.id), "abort"
+        except ExecutorBusyError as exc:  # the node's own check comes first; kept for safety
+            return self._result("busy", f"busy: {exc}", plan.id), "abort"
         result = conversions.execute_result(stream, plan.id)
         status = str(stream.status)
-        log = self.get_logger().info if result.success else self.get_logger().warning
-        log(f"execute_jump {plan.id}: {status}: {stream.message}")
-        if status not in _CLEAN_STATUSES:
-            self._recover(stream.message)
+        line = f"execute_jump {plan.id}: {status}: {stream.message}"
+        # rclpy wants one severity per call site: two calls, not one through a variable.
+        if result.success:
+            self.get_logger().info(line)
+        else:
+            self.get_logger().warning(line)
         return result, ("canceled" if status == "canceled" else "done")
 
     def _feedback(self, goal_handle: Any, job: _Job, fb: Any) -> None:
@@ -391,10 +407,12 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
                     self._track_pub.publish(conversions.rod_track_batch(samples, plan_id, start))
 
     def _recover(self, reason: str) -> None:
-        """After a fault: deactivate and activate the hardware again, so the next goal
-        finds it ready (a plugin that cannot is left inactive, and goals say so)."""
+        """After an internal error: deactivate and activate the hardware again, so the next
+        goal finds it ready (the Executor does this itself after a stop it saw)."""
+        from terrain_jump.hardware.interface import LifecycleState as HwState
+
         component = self._component
-        if component is None:
+        if component is None or (component.state is HwState.ACTIVE and not component.stalled):
             return
         self.get_logger().warning(f"recovering the hardware after: {reason}")
         for name, step in (("deactivate", component.deactivate),

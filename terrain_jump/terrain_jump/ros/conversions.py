@@ -137,6 +137,7 @@ def execute_result(stream: Any, plan_id: str) -> ExecuteJump.Result:
     result.samples_sent = int(stream.segments_sent)
     result.late_samples = int(stream.late_segments)
     result.missed_samples = int(stream.missed_segments)
+    result.underruns = int(stream.underruns)
     result.min_buffer_fill = max(int(stream.min_buffer_fill), 0)
     result.buffer_depth = int(stream.buffer_depth)
     result.max_lateness = _finite(stream.max_lateness_s)
