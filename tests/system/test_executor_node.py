@@ -56,12 +56,19 @@ def test_jump_refuses_bad_flags_with_one_line(args: list[str], message: str) -> 
     result = jump_cli(*args, timeout_s=60.0)
     assert result.returncode == 2, result.stdout + result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("terrain-jump jump: error:"), result.stderr
+    # (an unknown flag is refused by the top-level parser, as for every subcommand)
+    assert len(lines) == 1 and lines[0].startswith("terrain-jump"), result.stderr
+    assert ": error: " in lines[0]
     assert message in lines[0]
 
 
+def other_domain() -> int:
+    """A domain next to this run's, where the module's suite does not run."""
+    return (int(bare_env()["ROS_DOMAIN_ID"]) + 50) % 100 + 1
+
+
 def test_jump_without_a_suite_says_so(tmp_path: Path) -> None:
-    env = bare_env(domain=(int(bare_env()["ROS_DOMAIN_ID"]) + 50) % 100 + 1)
+    env = bare_env(domain=other_domain())
     result = subprocess.run([str(TERRAIN_JUMP), "jump", "--height", "0.06", "--timeout", "2"],
                             capture_output=True, text=True, env=env, timeout=60)
     assert result.returncode == 2, result.stdout + result.stderr
@@ -115,20 +122,25 @@ def test_the_executor_killed_mid_jump_starts_clean_again(tmp_path: Path) -> None
 
     plan = plan_jump(load_model_params("poppy_seeds"), 0.06, time_limit_s=30.0).plan
     assert plan is not None
-    first = ExecutorProcess(tmp_path, name="first")
+    # A domain of its own: the module's suite (its own executor) may still be running.
+    domain = other_domain()
+    env = {"ROS_DOMAIN_ID": str(domain)}
+    first = ExecutorProcess(tmp_path, env=env, name="first")
     try:
         first.wait_ready(WAIT_S)
         feedback: list[Any] = []
         box: dict[str, Any] = {}
-        with ExecuteJumpClient(node_name="kill_test") as client:
+        with ExecuteJumpClient(node_name="kill_test", domain=domain) as client:
             client.wait_for_server(WAIT_S)
 
             def run() -> None:
                 try:
-                    client.execute(client.goal(conversions.plan_to_msg(plan)), WAIT_S,
-                                   on_feedback=feedback.append)
+                    box["out"] = client.execute(client.goal(conversions.plan_to_msg(plan)),
+                                                WAIT_S, on_feedback=feedback.append)
                 except NoServiceError as exc:
                     box["error"] = exc
+                except BaseException as exc:  # reported by the assertion below
+                    box["other"] = exc
 
             thread = threading.Thread(target=run, daemon=True)
             thread.start()
@@ -144,10 +156,10 @@ def test_the_executor_killed_mid_jump_starts_clean_again(tmp_path: Path) -> None
         assert max(fb.progress for fb in feedback) < 1.0
     finally:
         first.close()
-    second = ExecutorProcess(tmp_path, {"sim": {"realtime": False}}, name="second")
+    second = ExecutorProcess(tmp_path, {"sim": {"realtime": False}}, env=env, name="second")
     try:
         second.wait_ready(WAIT_S)
-        with ExecuteJumpClient(node_name="restart_test") as client:
+        with ExecuteJumpClient(node_name="restart_test", domain=domain) as client:
             client.wait_for_server(WAIT_S)
             out = client.execute(client.goal(conversions.plan_to_msg(plan)), WAIT_S)
         assert out.success and out.result.status == "succeeded", out.result.message

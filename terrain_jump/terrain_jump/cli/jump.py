@@ -79,7 +79,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="terrain profile to plan for (default: the planner's "
                              "default_terrain); the executor refuses a plan for another "
                              "terrain than its rig's unless --allow-other-rig")
-    parser.add_argument("--plugin", type=_plugin_name, default="", metavar="NAME",
+    parser.add_argument("--plugin", type=_plugin_name, default=None, metavar="NAME",
                         help="the hardware plugin the jump is meant for; the executor "
                              "refuses the goal when it runs another one (default: any)")
     parser.add_argument("--dry-run", action="store_true",
@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
                      f" mm; {'checking' if args.dry_run else 'executing'} on "
                      f"{topics.EXECUTE_JUMP_ACTION} ...")
             goal = executor.goal(answer.response.plan, dry_run=args.dry_run,
-                                 allow_other_rig=args.allow_other_rig, plugin=args.plugin)
+                                 allow_other_rig=args.allow_other_rig, plugin=args.plugin or "")
             shown = [-1]
 
             def on_feedback(fb: Any) -> None:
