@@ -49,6 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from terrain_jump.errors import ParameterError
 from terrain_jump.hardware.interface import (
     ActuatorState,
     BufferStatus,
@@ -190,7 +191,8 @@ class SimRig(HardwarePlugin):
         self._thread: threading.Thread | None = None
         self._settings: _Settings | None = None
         self._params: ModelParams | None = None
-        self._rng = np.random.default_rng(0)
+        self._rng = np.random.default_rng(0)  # sensor noise (read)
+        self._camera_rng = np.random.default_rng(1)  # camera noise (servo thread)
         self._camera: collections.deque[tuple[float, float]] = collections.deque()
         self._enabled = False
         self._reset_motion()
@@ -219,6 +221,7 @@ class SimRig(HardwarePlugin):
         self._next_camera = 1
         self._quiet_since_s: float | None = None
         self._settled = False
+        self._max_lag_s = 0.0
 
     def _new_plant(self, start_position_m: float = 0.0) -> Plant:
         assert self._params is not None and self._settings is not None
@@ -243,7 +246,7 @@ class SimRig(HardwarePlugin):
             if problem:
                 raise SimRigConfigError(f"sim: {problem}")
             values[name] = value
-        factors = {key: float(values[name]) for name, key in MISMATCH_FACTORS.items()
+        factors = {name: float(values[name]) for name in MISMATCH_FACTORS
                    if float(values[name]) != 1.0}
         if not config.model.terrain.is_granular:
             granular = sorted(n for n in factors if n.startswith("terrain_"))
@@ -251,15 +254,20 @@ class SimRig(HardwarePlugin):
                 raise SimRigConfigError(
                     f"sim: {', '.join(granular)} scale a granular terrain's parameters; the "
                     f"rig's terrain {config.model.terrain.name!r} is rigid and has none")
-        params = config.model.scaled({MISMATCH_FACTORS[n]: float(values[n])
-                                      for n in MISMATCH_FACTORS
-                                      if MISMATCH_FACTORS[n] in factors})
-        params.check_ranges("sim mismatch")
+        try:
+            params = config.model.scaled({MISMATCH_FACTORS[n]: f for n, f in factors.items()})
+            params.check_ranges("sim mismatch")
+        except ParameterError as exc:
+            raise SimRigConfigError(f"sim: {exc}") from None
         settings = _Settings(**{name: values[name]  # type: ignore[arg-type]
                                 for name in _Settings.__dataclass_fields__})
         with self._cond:
             self._settings, self._params = settings, params
-            self._rng = np.random.default_rng(settings.seed)
+            # Two streams: the camera's depends only on the plant's steps, so one seed
+            # gives the same frames however often read() is called.
+            sensor_seed, camera_seed = np.random.SeedSequence(settings.seed).spawn(2)
+            self._rng = np.random.default_rng(sensor_seed)
+            self._camera_rng = np.random.default_rng(camera_seed)
             self._camera = collections.deque(
                 maxlen=int(_CAMERA_KEEP_S * settings.camera_rate_hz))
             self._reset_motion()
@@ -345,7 +353,11 @@ class SimRig(HardwarePlugin):
         return ReadResult(ReturnType.OK, "", state)
 
     def _in_motion_locked(self) -> bool:
-        return self._started and not self._command_done and not self._estop.is_set()
+        """Still running through received command (after an abort: until its held end)."""
+        if not self._started or self._plant is None:
+            return False
+        plant = self._plant
+        return not self._command_done or plant.time_s < plant.command_end_s - _TIME_EPS_S
 
     def _fault_locked(self) -> str:
         if self._fault:
@@ -515,7 +527,7 @@ class SimRig(HardwarePlugin):
         assert settings is not None
         pixels = height_m / settings.metres_per_pixel
         if settings.camera_noise_px > 0.0:
-            pixels += float(self._rng.normal(0.0, settings.camera_noise_px))
+            pixels += float(self._camera_rng.normal(0.0, settings.camera_noise_px))
         self._camera.append((t_s, round(pixels) * settings.metres_per_pixel))
 
     # --- the servo thread ----------------------------------------------------------------
@@ -557,10 +569,13 @@ class SimRig(HardwarePlugin):
             late_by = time.perf_counter() - (self._start_wall_s + t_a)
             if late_by < 0.0:
                 return -late_by
+            if not self._command_done:
+                self._max_lag_s = max(self._max_lag_s, late_by)
         samples: list[tuple[float, float, float]] = []
         if not self._command_done:
             if self._estop.is_set():
                 self._abort_locked()
+                self._queue.clear()  # an abort drops the trajectory's buffer
             else:
                 if not settings.realtime and not self._can_step_fast(t_b):
                     return None  # wait for points (fast mode has no clock to be late against)
@@ -671,6 +686,14 @@ class SimRig(HardwarePlugin):
                         "time_s": None}
             return {"hop_height_m": plant.hop_height_m, "liftoff_time_s": plant.liftoff_time_s,
                     "apex_time_s": plant.apex_time_s, "time_s": plant.time_s}
+
+    @property
+    def max_lag_s(self) -> float:
+        """[s] (real time) how far the servo thread fell behind the wall clock at worst
+        while the command ran: a machine too slow for the servo rate shows here (the
+        plant's clock then lags, and the drive consumes its buffer later than a real one)."""
+        with self._cond:
+            return self._max_lag_s
 
     @property
     def settled(self) -> bool:
