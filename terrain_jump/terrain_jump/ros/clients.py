@@ -282,7 +282,10 @@ class ExecuteJumpClient:
     """
 
     ExecuteJump = ExecuteJump
-    vanish_grace_s: float = 2.0
+    #: How long the server may be missing from the graph during a goal before the client
+    #: gives up on it [s]. Longer than the planner client's: the graph of a loaded
+    #: machine has been seen to miss a running server for over 2 s during a jump.
+    vanish_grace_s: float = 5.0
 
     def __init__(
         self, *, node_name: str = "terrain_jump_executor_client", domain: int | None = None
@@ -345,7 +348,7 @@ class ExecuteJumpClient:
         left the graph for ``vanish_grace_s`` (discovery may blink), at the deadline, or
         when ``should_stop()``."""
         now = time.monotonic()
-        if self._client.server_is_ready():
+        if self._server_listed():
             self._gone_since = None
         elif self._gone_since is None:
             self._gone_since = now
@@ -363,6 +366,13 @@ class ExecuteJumpClient:
         self._executor.spin_once(timeout_sec=0.05)
 
     _gone_since: float | None = None
+
+    def _server_listed(self) -> bool:
+        """Whether the graph lists the server: all its endpoints, or at least its result
+        service (the one a pending goal's answer comes from)."""
+        if self._client.server_is_ready():
+            return True
+        return bool(self._node.count_services(f"{topics.EXECUTE_JUMP_ACTION}/_action/get_result"))
 
     def execute(
         self,
