@@ -347,7 +347,8 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
             why = (f"the goal asks for plugin {goal.plugin.strip()!r}, this executor runs "
                    f"{self._plugin_name!r} (start it with plugin:={goal.plugin.strip()})")
             return self._result("rejected", why, plan.id), "abort"
-        self.log_info(f"execute_jump {plan.id}: {'dry run' if goal.dry_run else 'executing'}")
+        self.log_info(f"execute_jump {plan.id}: checking the plan"
+                      f"{' (dry run: nothing moves)' if goal.dry_run else ', then executing'}")
         from terrain_jump.execution.outcome import ExecutorBusyError, PlanRejectedError
 
         other_rig = bool(goal.allow_other_rig)

@@ -98,7 +98,7 @@ def test_jump_plans_and_executes_on_the_sim_rig(suite: Suite) -> None:
     assert s["camera_samples"] > 100
     assert s["missed_segments"] == 0 and s["buffer_depth"] == 32
     assert "[jump]" in result.stderr  # progress, on stderr beside --json
-    assert "executing" in suite.node_log("executor_node")
+    assert f"{s['plan_id']}: succeeded: jump done" in suite.node_log("executor_node")
 
 
 def test_jump_dry_run_and_a_plan_for_another_terrain(suite: Suite) -> None:

@@ -145,15 +145,19 @@ def format_summary(s: dict[str, Any]) -> str:
         seen = ("no camera samples" if hop is None else
                 f"{hop * 1e3:.2f} mm ({s['camera_samples']} camera samples on "
                 f"{topics.ROD_TRACK_TOPIC})")
-        lines += [
-            f"  status         {s['status']}",
-            f"  hop height     {seen}",
-            f"  segments       {s['segments_sent']} sent, {s['late_segments']} late, "
-            f"{s['missed_segments']} missed; buffer at least {s['min_buffer_fill']} of "
-            f"{s['buffer_depth']}",
-            f"  lateness       max {s['max_lateness_s'] * 1e3:.2f} ms, p99 "
-            f"{s['lateness_p99_s'] * 1e3:.2f} ms; streaming {s['duration_s']:.2f} s",
-        ]
+        lines.append(f"  status         {s['status']}")
+        if s["segments_sent"]:  # something moved: what the camera saw, how streaming went
+            lines += [
+                f"  hop height     {seen}",
+                f"  segments       {s['segments_sent']} sent, {s['late_segments']} late, "
+                f"{s['missed_segments']} missed; buffer at least {s['min_buffer_fill']} of "
+                f"{s['buffer_depth']}",
+                f"  lateness       max {s['max_lateness_s'] * 1e3:.2f} ms, p99 "
+                f"{s['lateness_p99_s'] * 1e3:.2f} ms; streaming {s['duration_s']:.2f} s",
+            ]
+        if s["status"] == "rejected" and "made for" in s["message"]:
+            lines.append("  (--allow-other-rig executes a plan made for another terrain or "
+                         "parameter set)")
     return "\n".join(lines)
 
 
