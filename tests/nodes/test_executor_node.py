@@ -226,17 +226,19 @@ def test_a_goal_while_a_jump_runs_is_refused_and_cancel_stops_it_safely(
 
 
 @pytest.mark.parametrize(
-    ("plugin", "status", "words"),
-    [("raising_sim", "plugin_error", "serial port vanished"),
-     ("stalled_sim", "watchdog", "stall")],
+    ("plugin", "watchdog_s", "status", "words"),
+    [  # watchdogs well above any call of a loaded machine, but for the stalled one
+        ("raising_sim", 5.0, "plugin_error", "serial port vanished"),
+        ("stalled_sim", 1.0, "watchdog", "has not returned"),
+    ],
 )
 def test_a_plugin_fault_stops_the_motion_and_the_node_keeps_serving(
-    rig: Any, plans: dict[str, Plan], plugin: str, status: str, words: str
+    rig: Any, plans: dict[str, Plan], plugin: str, watchdog_s: float, status: str, words: str
 ) -> None:
-    r = rig(plugin, watchdog_timeout_s=0.3)
+    r = rig(plugin, watchdog_timeout_s=watchdog_s)
     out = r.run(plans["poppy_seeds"])
     assert not out.success and out.result.status == status, out.result.message
-    assert words in out.result.message.lower() or words in out.result.message
+    assert words in out.result.message
     assert r.node.hardware_state() == "active"  # deactivated and activated again
     assert r.run(plans["poppy_seeds"], dry_run=True).success
 

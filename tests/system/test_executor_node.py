@@ -101,10 +101,23 @@ def test_jump_plans_and_executes_on_the_sim_rig(suite: Suite) -> None:
     assert f"{s['plan_id']}: succeeded: jump done" in suite.node_log("executor_node")
 
 
-def test_jump_dry_run_and_a_plan_for_another_terrain(suite: Suite) -> None:
-    dry = jump_cli("--height", "0.06", "--terrain", "poppy_seeds", "--dry-run")
+def test_jump_dry_run_a_latched_plan_id_and_a_plan_for_another_terrain(suite: Suite) -> None:
+    from terrain_jump.ros.clients import ExecuteJumpClient
+
+    dry = jump_cli("--height", "0.06", "--terrain", "poppy_seeds", "--dry-run", "--json")
     assert dry.returncode == 0, dry.stdout + dry.stderr
-    assert "status         dry_run" in dry.stdout
+    s = json.loads(dry.stdout)
+    assert s["status"] == "dry_run" and s["segments_sent"] == 0, s
+    # The plan is latched on /jump_plan: a goal may name it by its id alone.
+    with ExecuteJumpClient(node_name="plan_id_test") as client:
+        client.wait_for_server(WAIT_S)
+        deadline = time.monotonic() + WAIT_S
+        while True:  # the executor's subscription may still be matching
+            out = client.execute(client.goal(plan_id=s["plan_id"], dry_run=True), WAIT_S)
+            if out.success or time.monotonic() > deadline:
+                break
+            time.sleep(0.5)
+    assert out.success and out.result.plan_id == s["plan_id"], out.result.message
     other = jump_cli("--height", "0.06", "--terrain", "rigid", "--json")
     assert other.returncode == 1, other.stdout + other.stderr
     s = json.loads(other.stdout)

@@ -9,8 +9,9 @@
 * :mod:`~terrain_jump.ros.parameters`: the nodes' parameter tables as ROS-free data
   (the nodes declare them; ``terrain-jump launch`` checks ``--params`` against them);
 * :mod:`~terrain_jump.ros.clients`: clients of the running suite on their own
-  Contexts (:class:`~terrain_jump.ros.clients.PlanJumpClient` for /plan_jump;
-  the /execute_jump action client joins it);
+  Contexts (:class:`~terrain_jump.ros.clients.PlanJumpClient` for /plan_jump,
+  :class:`~terrain_jump.ros.clients.ExecuteJumpClient` for /execute_jump and
+  what the camera saw on /rod_track);
 * :mod:`~terrain_jump.ros.harness`: run a job against a sim suite of its own
   (launcher in the main thread, job in a worker, clean stop) and pick a free
   DDS domain; used by ``terrain-jump demo`` and ``bench/bench_service.py``.
