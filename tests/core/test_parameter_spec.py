@@ -122,3 +122,55 @@ def test_resolve_quotes_the_default_it_was_given() -> None:
     with pytest.raises(RequestError, match=r"\(0: default 11\), got 1000"):
         request.resolve(known_terrains=["rigid"], default_terrain="rigid",
                         default_nodes_per_phase=11)
+
+
+# --- the executor's table: its own parameters and each plugin's under '<plugin>.' ------
+
+
+def test_the_executor_table_holds_every_installed_plugins_parameters_prefixed() -> None:
+    from terrain_jump.hardware.sim import SimRig
+    from terrain_jump.ros.parameters import EXECUTOR_PARAMETERS, executor_parameters
+
+    table = {s.name: s for s in NODE_PARAMETERS["executor_node"]}
+    assert {s.name for s in EXECUTOR_PARAMETERS} <= set(table)
+    for spec in SimRig.PARAMETERS:
+        mine = table[f"sim.{spec.name}"]
+        assert (mine.default, mine.int_range, mine.float_range) == (
+            spec.default, spec.int_range, spec.float_range)
+        assert mine.read_only  # read once, at configure
+    from terrain_jump.hardware.loopback import LoopbackDrive
+
+    assert {f"loopback.{s.name}" for s in LoopbackDrive.PARAMETERS} <= set(table)
+    only = executor_parameters({"x": SimRig.PARAMETERS[:1]})
+    assert [s.name for s in only][-1] == f"x.{SimRig.PARAMETERS[0].name}"
+
+
+def test_the_repository_executor_params_file_matches_the_table() -> None:
+    import yaml
+
+    repo = Path(__file__).resolve().parents[2]
+    path = repo / "params/executor_node.yaml"
+    launcher.check_params_file(path, ["executor_node"], NODE_PARAMETERS)
+    values = yaml.safe_load(path.read_text(encoding="utf-8"))["executor_node"]["ros__parameters"]
+    assert values["plugin"] == "sim" and values["sim"]["servo_rate_hz"] == 3000
+
+
+@pytest.mark.parametrize(
+    ("body", "expected"),
+    [
+        ("sim: {servo_rate_hz: 50}", r"sim\.servo_rate_hz must be in \[100, 20000\], got 50"),
+        ("sim: {realtime: 1}", r"sim\.realtime must be of type bool"),
+        ("sim: {sevro_rate_hz: 3000}", r"unknown parameter 'sim\.sevro_rate_hz'"),
+        ("watchdog_timeout_s: 0", r"watchdog_timeout_s must be of type double"),
+    ],
+)
+def test_a_plugins_nested_section_is_checked_as_the_node_reads_it(
+    tmp_path: Path, body: str, expected: str
+) -> None:
+    path = tmp_path / "o.yaml"
+    path.write_text(f"executor_node:\n  ros__parameters:\n    {body}\n", encoding="utf-8")
+    with pytest.raises(launcher.LaunchError, match=expected):
+        launcher.check_params_file(path, ["executor_node"], NODE_PARAMETERS)
+    path.write_text("executor_node:\n  ros__parameters:\n    sim: {servo_rate_hz: 6000}\n",
+                    encoding="utf-8")
+    launcher.check_params_file(path, ["executor_node"], NODE_PARAMETERS)  # fine

@@ -132,3 +132,46 @@ def test_latched_plan_qos_is_reliable_transient_local_keep_last_1() -> None:
     for ep in topics.ENDPOINTS:
         if ep.qos is not None:
             qos_profile(ep.qos)
+
+
+# --- the executor's messages ---------------------------------------------------------
+
+
+def test_a_stream_result_becomes_an_execute_jump_result_field_by_field() -> None:
+    from terrain_jump.execution.outcome import ExecutionStatus, StreamResult
+
+    stream = StreamResult(
+        ExecutionStatus.CANCELED, "canceled mid-jump", plan_id="p1", segments_total=900,
+        segments_sent=412, late_segments=3, missed_segments=488, min_buffer_fill=11,
+        buffer_depth=32, underruns=1, max_lateness_s=0.004, lateness_p50_s=0.0002,
+        lateness_p99_s=0.0021, duration_s=0.8,
+    )
+    r = conversions.execute_result(stream, "p1")
+    assert (r.success, r.status, r.message, r.plan_id) == (
+        False, "canceled", "canceled mid-jump", "p1")
+    assert (r.samples_sent, r.late_samples, r.missed_samples, r.underruns) == (412, 3, 488, 1)
+    assert (r.min_buffer_fill, r.buffer_depth) == (11, 32)
+    assert (r.max_lateness, r.lateness_p50, r.lateness_p99, r.duration) == (
+        0.004, 0.0002, 0.0021, 0.8)
+    ok = conversions.execute_result(
+        StreamResult(ExecutionStatus.SUCCEEDED, "done", max_lateness_s=math.nan), "p2")
+    assert ok.success and ok.max_lateness == 0.0  # not measured: 0, never NaN on the wire
+    assert conversions.execute_result(StreamResult(ExecutionStatus.DRY_RUN, "ok"), "").success
+
+
+def test_states_and_camera_samples_become_batches_with_stamps_from_the_start() -> None:
+    from terrain_jump.hardware.interface import ActuatorState, CameraSamples
+
+    states = [ActuatorState(time_s=0.5 + 0.001 * k, position_m=0.001 * k,
+                            velocity_m_per_s=0.1, commanded_position_m=0.002 * k,
+                            current_a=1.5) for k in range(4)]
+    batch = conversions.actuator_batch(states, "p1", 1_700_000_000.0)
+    assert batch.plan_id == "p1" and list(batch.time) == [s.time_s for s in states]
+    assert list(batch.z_d) == [s.commanded_position_m for s in states]
+    assert list(batch.actuator_position) == [s.position_m for s in states]
+    assert list(batch.motor_current) == [1.5] * 4
+    assert conversions.time_to_unix(batch.stamp) == pytest.approx(1_700_000_000.5, abs=1e-6)
+    track = conversions.rod_track_batch(
+        CameraSamples(time_s=[0.25, 0.26], rod_height_m=[0.0, 0.0001]), "p1", 1_700_000_000.0)
+    assert list(track.rod_height) == [0.0, 0.0001] and track.plan_id == "p1"
+    assert conversions.time_to_unix(track.stamp) == pytest.approx(1_700_000_000.25, abs=1e-6)
