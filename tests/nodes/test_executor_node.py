@@ -173,7 +173,19 @@ def test_bad_plans_are_refused_before_motion_and_the_node_keeps_serving(
     assert not out.success and out.result.status == "rejected"
     assert "nan" in out.result.message.lower(), out.result.message
     assert out.result.samples_sent == 0
-    # A plan for another terrain (another parameter set) than the rig's.
+    # Out of the stroke limit (27.5 mm): the command scaled up twofold.
+    far = Plan(**{**good.__dict__, "z_d": [2.0 * z for z in good.z_d],
+                  "zdot_d": [2.0 * v for v in good.zdot_d]})
+    out = r.run(far)
+    assert out.result.status == "rejected" and "stroke limit" in out.result.message
+    # Made with another parameter set (a weaker drive) on the rig's terrain.
+    weaker = load_model_params("poppy_seeds").scaled({"drive.peak_current_a": 0.8})
+    other_set = Plan(**{**good.__dict__, "parameters_yaml": weaker.to_yaml()})
+    out = r.run(other_set)
+    assert out.result.status == "rejected", out.result.message
+    assert "another parameter set" in out.result.message and "peak_current" in (
+        out.result.message)
+    # A plan for another terrain than the rig's.
     other = r.run(plans["rigid"])
     assert not other.success and other.result.status == "rejected"
     assert "rigid" in other.result.message, other.result.message
