@@ -243,7 +243,10 @@ class JumpRecord:
 class JumpRunner(Protocol):
     """Runs one job. Must be picklable to run in worker processes or on a cluster."""
 
-    mode: str  # "fast" or "ros": part of the journal's config key
+    @property
+    def mode(self) -> str:
+        """"fast" or "ros": part of the journal's config key."""
+        ...
 
     def __call__(self, job: Job) -> JumpRecord:
         """Run ``job``; a job that cannot give a result raises (recorded as "error")."""
@@ -319,15 +322,13 @@ class FastRunner:
         rng = job.rng(self.mismatch.seed)
         factors = self.mismatch.draw(rng)
         noise = float(rng.normal(0.0, 1.0))  # drawn always: same stream with or without noise
-        base = dict(job_id=job.job_id, plan_terrain=job.plan_terrain,
-                    exec_terrain=job.exec_terrain,
-                    target_apex_height_m=job.target_apex_height_m, repeat=job.repeat,
-                    factors=factors)
         outcome = _plan(_params(job.plan_terrain, self.params_dir),
                         job.target_apex_height_m, self.nodes_per_phase)
         if outcome.plan is None:
-            return JumpRecord(status="plan_failed", message=outcome.message,
-                              wall_time_s=time.perf_counter() - start, **base)
+            return JumpRecord(job.job_id, job.plan_terrain, job.exec_terrain,
+                              job.target_apex_height_m, job.repeat, "plan_failed",
+                              outcome.message, factors=factors,
+                              wall_time_s=time.perf_counter() - start)
         plan = outcome.plan
         world = apply_scale_factors(_params(job.exec_terrain, self.params_dir), factors)
         sim = simulate(world, plan.command(), until="rest")
@@ -336,11 +337,12 @@ class FastRunner:
         end = sim.apex_time_s  # the launch, as the paper's Fig. 6 shows it
         trajectory = _stroke_trajectory(sim.time_s, sim.state("z_m") - sim.state("z_r"), end)
         return JumpRecord(
-            status="ok", message=sim.message,
+            job.job_id, job.plan_terrain, job.exec_terrain, job.target_apex_height_m,
+            job.repeat, "ok", sim.message, factors=factors,
             predicted_apex_height_m=plan.predicted_apex_height_m,
             achieved_apex_height_m=measured, true_apex_height_m=true_apex,
             settled=sim.settled, wall_time_s=time.perf_counter() - start,
-            trajectory=trajectory, **base)
+            trajectory=trajectory)
 
 
 # --- the journal ---------------------------------------------------------------------------
@@ -487,7 +489,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str | os.PathLike[str], *,
     ``progress(done, total, record)`` is called after each finished job (its record
     already in the journal). Returns every job's record, reused or new.
     """
-    runner = runner or FastRunner(spec.mismatch, spec.nodes_per_phase, spec.params_dir)
+    if runner is None:
+        runner = FastRunner(spec.mismatch, spec.nodes_per_phase, spec.params_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     journal = Journal(out / JOURNAL_NAME, spec.config_key(runner.mode))
@@ -610,9 +613,10 @@ def write_outputs(result: CampaignResult, out_dir: str | os.PathLike[str], *,
     as a PNG. Returns the summary written."""
     out = Path(out_dir)
     groups = summarise(result.records)
-    summary = {
+    jumps = [r.summary_dict() for r in result.records]
+    summary: dict[str, Any] = {
         "format": FORMAT, "campaign": result.spec.to_dict(),
-        "jumps": [r.summary_dict() for r in result.records],
+        "jumps": jumps,
         "groups": groups, "ran": result.ran, "reused": result.reused,
     }
     atomic_write_text(out / SUMMARY_JSON, json.dumps(summary, indent=1) + "\n")
@@ -627,7 +631,7 @@ def write_outputs(result: CampaignResult, out_dir: str | os.PathLike[str], *,
             plot_table,
         )
 
-        plot_achieved_vs_target(summary["jumps"], out / FIGURE_ACHIEVED)
+        plot_achieved_vs_target(jumps, out / FIGURE_ACHIEVED)
         trajectories: dict[str, list[tuple[float, list[float], list[float]]]] = {}
         for r in result.records:
             # Fig. 6: each plan executed on its own terrain, the first repeat.
