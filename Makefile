@@ -12,7 +12,7 @@ PY := $(VENV)/bin/python
 WS_RUN := source tools/ws_env.sh &&
 PYTEST_ARGS ?=
 
-.PHONY: all setup test lint typecheck pytest demo demo-run lock clean distclean help
+.PHONY: all setup test lint typecheck pytest demo demo-run campaign lock clean distclean help
 
 all: test
 
@@ -20,6 +20,7 @@ help:
 	@echo "make setup      create/update .venv, fix the ROS wheels, build ros2_ws"
 	@echo "make test       setup + ruff + mypy + pytest (PYTEST_ARGS='-k ...' to select)"
 	@echo "make demo       setup + the demo"
+	@echo "make campaign   setup + a small offline campaign (4 groups, 4 heights) into out/campaign"
 	@echo "make lock       re-resolve tools/requirements.in into requirements.lock"
 	@echo "make clean      remove ros2_ws build products and stamps"
 	@echo "make distclean  clean + remove .venv"
@@ -56,6 +57,14 @@ demo: setup
 # rigid ground over DDS, simulate the plans, table + plots in out/demo/.
 demo-run:
 	$(VENV)/bin/terrain-jump demo
+
+# A small offline campaign (planner and simulator in-process, one worker per core):
+# the paper's three groups plus granular plans on rigid ground, 4 heights each;
+# re-running reuses the finished jumps (out/campaign/jumps.jsonl).
+CAMPAIGN_ARGS ?= --plan-terrains rigid,poppy_seeds --exec-terrains rigid,poppy_seeds \
+	--heights 0.03:0.09:0.02
+campaign: setup
+	$(VENV)/bin/terrain-jump campaign --fast $(CAMPAIGN_ARGS) --out out/campaign
 
 lock:
 	@bash tools/make_lock.sh
