@@ -7,6 +7,9 @@
 * :mod:`~terrain_jump.simulation.simulator`: :func:`simulate`, a whole command
   executed open loop from rest (a loop over a plant that received it all at
   once; events, reset maps, forces), what the planner verifies its plans with.
+* :mod:`~terrain_jump.simulation.mismatch`: mismatch files (parameter scale factors
+  with distributions, camera noise) and :func:`apply_scale_factors` on ModelParams,
+  for executing a plan in a world that differs from its model.
 
 The right-hand side is :func:`terrain_jump.model.phase_dynamics`, the same
 expressions the NLP is built from. Errors: :class:`~terrain_jump.errors.CommandError`
@@ -15,6 +18,12 @@ its :class:`CommandUnderrunError` (an advance past the command received).
 """
 
 from terrain_jump.errors import CommandError
+from terrain_jump.simulation.mismatch import (
+    MismatchError,
+    MismatchSpec,
+    apply_scale_factors,
+    load_mismatch,
+)
 from terrain_jump.simulation.plant import (
     CommandUnderrunError,
     Plant,
@@ -29,12 +38,16 @@ from terrain_jump.simulation.simulator import SimulationResult, simulate
 __all__ = [
     "CommandError",
     "CommandUnderrunError",
+    "MismatchError",
+    "MismatchSpec",
     "Plant",
     "PlantForces",
     "PlantStep",
     "SimulationError",
     "SimulationEvent",
     "SimulationResult",
+    "apply_scale_factors",
     "clear_integrator_cache",
+    "load_mismatch",
     "simulate",
 ]
