@@ -241,7 +241,11 @@ class JumpRecord:
 
 
 class JumpRunner(Protocol):
-    """Runs one job. Must be picklable to run in worker processes or on a cluster."""
+    """Runs one job. Must be picklable to run in worker processes or on a cluster.
+
+    A runner may also define ``record_is_complete(record) -> bool``: a journaled record
+    it rejects (the ROS runner: its bag is missing or torn) is run again on resume.
+    """
 
     @property
     def mode(self) -> str:
@@ -393,10 +397,14 @@ class Journal:
                     f"directory or remove it")
             self.records[record.job_id] = record  # a later line (a retried job) wins
 
-    def done(self, job: Job) -> bool:
-        """True when the job has a final result (anything but "error")."""
+    def done(self, job: Job, complete: Callable[[JumpRecord], bool] | None = None) -> bool:
+        """True when the job has a final result (anything but "error") that
+        ``complete`` (when given) accepts: a ROS runner checks that the jump's bag
+        is still there and whole."""
         record = self.records.get(job.job_id)
-        return record is not None and record.status != "error"
+        if record is None or record.status == "error":
+            return False
+        return complete is None or complete(record)
 
     def append(self, record: JumpRecord) -> None:
         """Write one record durably."""
@@ -495,7 +503,9 @@ def run_campaign(spec: CampaignSpec, out_dir: str | os.PathLike[str], *,
     out.mkdir(parents=True, exist_ok=True)
     journal = Journal(out / JOURNAL_NAME, spec.config_key(runner.mode))
     jobs = spec.jobs()
-    todo = [job for job in jobs if not journal.done(job)]
+    # A runner may say whether a journaled record still stands (its bag complete).
+    complete = getattr(runner, "record_is_complete", None)
+    todo = [job for job in jobs if not journal.done(job, complete)]
     reused = len(jobs) - len(todo)
     done = reused
     for record in execute_jobs(todo, runner, workers=workers, scheduler=scheduler):

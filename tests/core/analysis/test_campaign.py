@@ -190,3 +190,30 @@ def test_processes_and_dask_give_the_serial_results() -> None:
         # By address, as --scheduler gives it.
         assert results(execute_jobs(jobs[:1], runner, scheduler=cluster.scheduler_address)
                        ) == {jobs[0].job_id: serial[jobs[0].job_id]}
+
+
+@dataclass
+class BagCheckingRunner(CountingRunner):
+    """As a ROS runner: a record stands only while the file it names exists."""
+
+    def __call__(self, job: Job) -> JumpRecord:
+        record = super().__call__(job)
+        bag = self.bag_dir / f"{job.job_id}.mcap"
+        bag.write_bytes(b"bag")
+        record.bag = str(bag)
+        return record
+
+    def record_is_complete(self, record: JumpRecord) -> bool:
+        return Path(record.bag).is_file()
+
+    bag_dir: Path = Path()
+
+
+def test_a_runner_can_reject_a_journaled_record(tmp_path: Path) -> None:
+    spec = CampaignSpec(("rigid",), ("rigid",), (0.04, 0.05))
+    run_campaign(spec, tmp_path, runner=BagCheckingRunner(bag_dir=tmp_path))
+    (tmp_path / "rigid-on-rigid-050.0mm-r0.mcap").unlink()  # a bag lost since
+    again = BagCheckingRunner(bag_dir=tmp_path)
+    result = run_campaign(spec, tmp_path, runner=again)
+    assert again.calls == ["rigid-on-rigid-050.0mm-r0"]
+    assert all(Path(r.bag).is_file() for r in result.records)
