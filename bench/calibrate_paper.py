@@ -136,7 +136,8 @@ def main() -> int:
         "paper_mm": PAPER_MM, "shipped": apexes_mm({}),
         "grid_points": len(rows), "best_grid": best_grid, "fits": fits, "best": best,
         "granular_on_calibrated": granular,
-        "inversion_points": len(inversions),
+        "inversion_points": [{"factors": r["factors"], "apex_mm": r["apex_mm"]}
+                             for r in inversions],
         "max_inversion_mm": max((r["apex_mm"][0.06] - r["apex_mm"][0.09] for r in rows),
                                 default=None),
         "time_s": time.perf_counter() - start,
@@ -158,6 +159,10 @@ def main() -> int:
               f"{fit['residual_mm'][1]:+.1f} mm, {fit['nfev']} evaluations)")
     print(f"inversion (90 mm plan below the 60 mm one): {len(inversions)} of {len(rows)} "
           f"grid points; largest 60-minus-90 difference {report['max_inversion_mm']:+.1f} mm")
+    for r in sorted(inversions, key=lambda r: r["apex_mm"][0.09] - r["apex_mm"][0.06])[:6]:
+        f = ", ".join(f"{SHORT[k]} x{v:g}" for k, v in r["factors"].items())
+        print(f"  inversion at {f}: 60 -> {r['apex_mm'][0.06]:.1f}, 90 -> "
+              f"{r['apex_mm'][0.09]:.1f} mm")
     for target, g in granular.items():
         text = f"{g['apex_mm']:.1f} mm" if g["planned"] else f"no plan ({g['message']})"
         print(f"granular plan on the calibrated grains, {target * 1e3:.0f} mm: {text}")

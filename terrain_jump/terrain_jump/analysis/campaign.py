@@ -62,6 +62,9 @@ TABLE_MD = "error_table.md"
 # "error": the runner raised (not final: a re-run tries the job again).
 STATUSES = ("ok", "plan_failed", "error")
 MAX_JOBS = 100_000
+# The paper's control group (section V): rigid plans executed on poppy seeds,
+# (target, achieved) apex [m]; drawn beside a campaign's own rigid-on-seeds jumps.
+PAPER_CONTROL_M = ((0.06, 0.040), (0.09, 0.023))
 TRAJECTORY_POINTS = 200  # samples of z_m - z_r kept per jump for the Fig. 6 panels
 FORMAT = "terrain_jump.campaign/1"
 
@@ -641,7 +644,10 @@ def write_outputs(result: CampaignResult, out_dir: str | os.PathLike[str], *,
             plot_table,
         )
 
-        plot_achieved_vs_target(jumps, out / FIGURE_ACHIEVED)
+        groups_run = {(r.plan_terrain, r.exec_terrain) for r in result.records}
+        reference = ({"paper: rigid plans on poppy seeds (measured)": PAPER_CONTROL_M}
+                     if ("rigid", "poppy_seeds") in groups_run else None)
+        plot_achieved_vs_target(jumps, out / FIGURE_ACHIEVED, reference=reference)
         trajectories: dict[str, list[tuple[float, list[float], list[float]]]] = {}
         for r in result.records:
             # Fig. 6: each plan executed on its own terrain, the first repeat.

@@ -22,12 +22,17 @@ from terrain_jump.plots.style import new_figure, save_figure
 __all__ = ["plot_achieved_vs_target", "plot_motor_trajectories", "plot_table"]
 
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+_LINES = ("-", "--", "-.", ":")
 
 
-def plot_achieved_vs_target(jumps: Sequence[Mapping[str, Any]],
-                            path: str | os.PathLike[str]) -> Path:
+def plot_achieved_vs_target(
+    jumps: Sequence[Mapping[str, Any]], path: str | os.PathLike[str], *,
+    reference: Mapping[str, Sequence[tuple[float, float]]] | None = None,
+) -> Path:
     """Achieved apex against target apex [mm], one series per ``group`` of ``jumps``
-    (dicts with group, target_apex_height_m, achieved_apex_height_m), with y = x."""
+    (dicts with group, target_apex_height_m, achieved_apex_height_m), with y = x;
+    ``reference``: label -> (target, achieved) points [m] drawn as crosses (the
+    paper's measurements, say)."""
     fig = new_figure(6.0, 5.0)
     ax = fig.subplots()
     groups: dict[str, dict[float, list[float]]] = {}
@@ -46,8 +51,14 @@ def plot_achieved_vs_target(jumps: Sequence[Mapping[str, Any]],
         means = [float(np.mean(by_height[t])) * 1e3 for t in xs]
         stds = [float(np.std(by_height[t], ddof=1)) * 1e3 if len(by_height[t]) > 1 else 0.0
                 for t in xs]
+        # Hollow markers shrinking with k and own dash patterns: groups that coincide
+        # (each plan on its own terrain hits its target) stay visible.
         ax.errorbar([x * 1e3 for x in xs], means, yerr=stds, marker=_MARKERS[k % len(_MARKERS)],
-                    ms=5, capsize=3, lw=1, label=group)
+                    ms=max(3, 9 - 2 * k), mfc="none", capsize=3, lw=1,
+                    ls=_LINES[k % len(_LINES)], label=group)
+    for label, points in (reference or {}).items():
+        ax.plot([t * 1e3 for t, _ in points], [a * 1e3 for _, a in points], "kx", ms=8,
+                mew=1.5, ls="none", label=label)
     ax.set_xlim(min(0.0, lo * 1e3 - 5), hi * 1.1e3)
     ax.set_xlabel("target apex height [mm]")
     ax.set_ylabel("achieved apex height [mm]")
