@@ -92,3 +92,11 @@ def test_a_factor_that_leaves_the_range_is_refused() -> None:
         apply_scale_factors(load_model_params("poppy_seeds"), {"terrain.phi": 2.0})
     with pytest.raises(MismatchError, match="unknown parameter"):
         apply_scale_factors(load_model_params("poppy_seeds"), {"terrain.nope": 1.0})
+
+
+def test_the_shipped_robustness_file_is_valid() -> None:
+    from terrain_jump.resources import default_params_dir
+
+    spec = load_mismatch(default_params_dir() / "mismatch" / "robustness.yaml")
+    assert dict(spec.factors)["terrain.drag_factor"].args == (0.8, 1.2)
+    assert spec.camera_noise_m == pytest.approx(5e-4)
