@@ -43,6 +43,13 @@ def _terrain_list(text: str) -> list[str]:
     return names
 
 
+def _input_path(text: str) -> Path:
+    """A file to read (read and validated before any work)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("the path is empty")
+    return Path(text)
+
+
 def _scheduler(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError("the scheduler address is empty")
@@ -73,7 +80,7 @@ def add_parser(subparsers: Any) -> None:
                    f"(STOP included) or a comma-separated list (default {DEFAULT_HEIGHTS})")
     p.add_argument("--repeats", type=int_in_range(1, 1000), default=1, metavar="K",
                    help="jumps per combination (they differ by their mismatch draws)")
-    p.add_argument("--mismatch", type=output_path, metavar="FILE",
+    p.add_argument("--mismatch", type=_input_path, metavar="FILE",
                    help="YAML of parameter scale factors and their distributions, and "
                         "camera_noise_m (see terrain_jump.simulation.mismatch)")
     p.add_argument("--out", type=output_path, default=DEFAULT_OUT, metavar="DIR",

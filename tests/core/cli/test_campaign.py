@@ -99,3 +99,31 @@ def test_a_small_fast_campaign_runs_and_resumes(cli, tmp_path: Path) -> None:
     assert (summary["ran"], summary["reused"]) == (0, 2)
     assert {j["exec_terrain"] for j in summary["jumps"]} == {"rigid", "poppy_seeds"}
     assert (out / "fig5_achieved_vs_target.png").is_file()
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_the_finished_jumps_and_the_rerun_does_the_rest(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "terrain_jump.cli", "campaign", "--fast",
+            "--plan-terrains", "rigid", "--exec-terrains", "rigid,poppy_seeds",
+            "--heights", "0.04,0.05,0.06", "--workers", "2", "--out", str(out),
+            "--no-figures"]
+    child = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                             text=True, start_new_session=True)
+    assert child.stderr is not None
+    first = child.stderr.readline()
+    assert first.startswith("[1/6]"), first
+    os.killpg(child.pid, signal.SIGINT)  # as Ctrl-C: the whole process group
+    rest = child.stderr.read()
+    assert child.wait(timeout=60) == 130
+    assert "the same command runs the rest" in rest
+    kept = (out / "jumps.jsonl").read_text().splitlines()
+    assert 1 <= len(kept) < 6
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"{6 - len(kept)} run now, {len(kept)} from the journal" in done.stdout
