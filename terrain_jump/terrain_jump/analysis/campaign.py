@@ -62,6 +62,7 @@ TABLE_MD = "error_table.md"
 # "error": the runner raised (not final: a re-run tries the job again).
 STATUSES = ("ok", "plan_failed", "error")
 MAX_JOBS = 100_000
+CONNECT_TIMEOUT_S = 10.0  # to a Dask scheduler: then it is reported as unreachable
 # The paper's control group (section V): rigid plans executed on poppy seeds,
 # (target, achieved) apex [m]; drawn beside a campaign's own rigid-on-seeds jumps.
 PAPER_CONTROL_M = ((0.06, 0.040), (0.09, 0.023))
@@ -460,7 +461,7 @@ def _on_dask(jobs: Sequence[Job], runner: JumpRunner, scheduler: Any) -> Iterato
 
     own = not isinstance(scheduler, Client)
     try:
-        client = Client(scheduler, timeout=30) if own else scheduler
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S) if own else scheduler
     except (OSError, TimeoutError, ValueError) as exc:
         raise CampaignError(f"cannot connect to the Dask scheduler {scheduler!r}: "
                             f"{exc}") from None
@@ -502,8 +503,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | os.PathLike[str], *,
     """
     if runner is None:
         runner = FastRunner(spec.mismatch, spec.nodes_per_phase, spec.params_dir)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)  # created by the first journal line: a run that fails at once
     journal = Journal(out / JOURNAL_NAME, spec.config_key(runner.mode))
     jobs = spec.jobs()
     # A runner may say whether a journaled record still stands (its bag complete).
@@ -625,6 +625,7 @@ def write_outputs(result: CampaignResult, out_dir: str | os.PathLike[str], *,
     table (Markdown) and, with ``figures``, the Fig. 5 and Fig. 6 panels and the table
     as a PNG. Returns the summary written."""
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     groups = summarise(result.records)
     jumps = [r.summary_dict() for r in result.records]
     summary: dict[str, Any] = {

@@ -127,3 +127,19 @@ def test_ctrl_c_keeps_the_finished_jumps_and_the_rerun_does_the_rest(tmp_path: P
     done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert f"{6 - len(kept)} run now, {len(kept)} from the journal" in done.stdout
+
+
+@pytest.mark.parametrize("address, message", [
+    ("foo", "missing port number"),
+    pytest.param("tcp://127.0.0.1:9", "Timed out", marks=pytest.mark.slow),
+])
+def test_an_unusable_scheduler_exits_2_and_writes_nothing(cli, tmp_path: Path, address: str,
+                                                         message: str) -> None:
+    out = tmp_path / "out"
+    code, stdout, stderr = cli("campaign", "--fast", "--plan-terrains", "rigid",
+                               "--exec-terrains", "rigid", "--heights", "0.05",
+                               "--scheduler", address, "--out", str(out))
+    assert code == 2 and stdout == ""
+    assert "cannot connect to the Dask scheduler" in stderr and message in stderr
+    assert stderr.count("\n") == 1
+    assert not out.exists()
