@@ -4,8 +4,8 @@ LocalCluster, and the per-jump cost (medians of each jump's own wall time).
     .venv/bin/python bench/bench_campaign.py [--heights 0.04,0.05,0.06,0.07] [--workers 2]
         [--rounds 1] [--json]
 
-Every backend runs the same jobs from nothing (a fresh output directory, and a fresh
-process for the serial run too, so no backend profits from a plan another solved),
+Every backend runs the same jobs from nothing (the serial run in a fresh process too,
+so no backend profits from a plan another solved),
 and the records of each are checked equal to the serial ones.
 """
 
@@ -16,9 +16,7 @@ import json
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 SERIAL_CHILD = """
 import json, sys, time
@@ -62,13 +60,12 @@ def main() -> int:
     args = parser.parse_args()
     heights = tuple(float(h) for h in args.heights.split(","))
     rows: dict[str, list[dict]] = {"serial": [], "processes": [], "dask": []}
-    with tempfile.TemporaryDirectory():
-        for _ in range(args.rounds):
-            child = subprocess.run([sys.executable, "-c", SERIAL_CHILD, args.heights],
-                                   check=True, capture_output=True, text=True)
-            rows["serial"].append(json.loads(child.stdout.splitlines()[-1]))
-            rows["processes"].append(_parallel(heights, args.workers, dask=False))
-            rows["dask"].append(_parallel(heights, args.workers, dask=True))
+    for _ in range(args.rounds):
+        child = subprocess.run([sys.executable, "-c", SERIAL_CHILD, args.heights],
+                               check=True, capture_output=True, text=True)
+        rows["serial"].append(json.loads(child.stdout.splitlines()[-1]))
+        rows["processes"].append(_parallel(heights, args.workers, dask=False))
+        rows["dask"].append(_parallel(heights, args.workers, dask=True))
     serial_results = rows["serial"][0]["results"]
     report = {"jumps": len(serial_results), "workers": args.workers}
     for name, runs in rows.items():
