@@ -40,8 +40,9 @@ from terrain_jump.errors import TerrainJumpError
 from terrain_jump.files import atomic_write_text
 from terrain_jump.params import ModelParams, load_model_params
 from terrain_jump.planning.nlp import DEFAULT_NODES_PER_PHASE
-from terrain_jump.planning.outcome import PlanOutcome
+from terrain_jump.planning.outcome import PlanOutcome, PlanStatus
 from terrain_jump.planning.planner import plan_jump
+from terrain_jump.planning.request import MAX_TIME_LIMIT_S
 from terrain_jump.simulation.mismatch import MismatchSpec, apply_scale_factors
 from terrain_jump.simulation.simulator import simulate
 
@@ -295,8 +296,16 @@ def _plan(params: ModelParams, target_m: float, nodes: int) -> PlanOutcome:
         if len(_PLANS) >= _MAX_CACHED_PLANS:
             _PLANS.pop(next(iter(_PLANS)))
         # Cold start always (the paper's zeros): a warm start from whatever this process
-        # solved before would make the result depend on the order the jobs ran in.
-        _PLANS[key] = plan_jump(params, target_m, nodes_per_phase=nodes)
+        # solved before would make the result depend on the order the jobs ran in. The
+        # largest time limit: IPOPT's is wall-clock, so a tight one on a loaded machine
+        # would make a result depend on the machine.
+        outcome = plan_jump(params, target_m, nodes_per_phase=nodes,
+                            time_limit_s=MAX_TIME_LIMIT_S)
+        if outcome.status is PlanStatus.TIME_LIMIT:  # not a result: tried again on re-run
+            raise CampaignError(f"the plan for {target_m * 1e3:.1f} mm on "
+                                f"{params.terrain.name} hit the {MAX_TIME_LIMIT_S:g} s time "
+                                f"limit: {outcome.message}")
+        _PLANS[key] = outcome
     return _PLANS[key]
 
 
