@@ -48,8 +48,9 @@ from terrain_jump.simulation.simulator import simulate
 
 __all__ = [
     "JOURNAL_NAME", "STATUSES", "CampaignError", "CampaignResult", "CampaignSpec",
-    "FastRunner", "Job", "JumpRecord", "JumpRunner", "Journal", "execute_jobs",
-    "group_label", "run_campaign", "run_job_safely", "summarise", "write_outputs",
+    "FastRunner", "Job", "JumpRecord", "JumpRunner", "Journal", "batches", "execute_jobs",
+    "group_label", "run_batch", "run_campaign", "run_job_safely", "summarise",
+    "write_outputs",
 ]
 
 JOURNAL_NAME = "jumps.jsonl"
@@ -439,7 +440,8 @@ def execute_jobs(jobs: Sequence[Job], runner: JumpRunner, *, workers: int = 1,
 
     ``scheduler``: a dask.distributed scheduler address or Client, the jobs then run on
     that cluster; else ``workers`` > 1 local processes, else serially here. A job's
-    result does not depend on which of these ran it.
+    result does not depend on which of these ran it. Off this process the jobs go in
+    batches of one plan (:func:`batches`), so a worker solves each plan once.
     """
     if not jobs:
         return
@@ -452,15 +454,32 @@ def execute_jobs(jobs: Sequence[Job], runner: JumpRunner, *, workers: int = 1,
             yield run_job_safely(runner, job)
 
 
+def batches(jobs: Sequence[Job], workers: int) -> list[list[Job]]:
+    """``jobs`` split into tasks for ``workers``: the jobs of one plan (plan terrain and
+    target) together, in pieces small enough to give each worker about four tasks, so
+    that no worker waits while another runs a long batch."""
+    by_plan: dict[tuple[str, float], list[Job]] = {}
+    for job in jobs:
+        by_plan.setdefault((job.plan_terrain, job.target_apex_height_m), []).append(job)
+    size = max(1, math.ceil(len(jobs) / (4 * max(1, workers))))
+    return [group[i:i + size] for group in by_plan.values()
+            for i in range(0, len(group), size)]
+
+
+def run_batch(runner: JumpRunner, jobs: Sequence[Job]) -> list[JumpRecord]:
+    """:func:`run_job_safely` of each job in turn (one task of a worker)."""
+    return [run_job_safely(runner, job) for job in jobs]
+
+
 def _on_processes(jobs: Sequence[Job], runner: JumpRunner, workers: int) -> Iterator[JumpRecord]:
     # spawn: workers start clean (no threads or CasADi state copied from this process).
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
     try:
-        pending = {pool.submit(run_job_safely, runner, job) for job in jobs}
+        pending = {pool.submit(run_batch, runner, batch) for batch in batches(jobs, workers)}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
-                yield future.result()
+                yield from future.result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -475,10 +494,12 @@ def _on_dask(jobs: Sequence[Job], runner: JumpRunner, scheduler: Any) -> Iterato
         raise CampaignError(f"cannot connect to the Dask scheduler {scheduler!r}: "
                             f"{exc}") from None
     try:
-        futures = [client.submit(run_job_safely, runner, job, pure=False) for job in jobs]
+        threads = sum(client.nthreads().values()) or 1
+        futures = [client.submit(run_batch, runner, batch, pure=False)
+                   for batch in batches(jobs, threads)]
         try:
             for future in as_completed(futures):
-                yield future.result()
+                yield from future.result()
         finally:
             client.cancel(futures)
     finally:

@@ -217,3 +217,17 @@ def test_a_runner_can_reject_a_journaled_record(tmp_path: Path) -> None:
     result = run_campaign(spec, tmp_path, runner=again)
     assert again.calls == ["rigid-on-rigid-050.0mm-r0"]
     assert all(Path(r.bag).is_file() for r in result.records)
+
+
+def test_batches_keep_the_jobs_of_one_plan_together() -> None:
+    from terrain_jump.analysis.campaign import batches
+
+    spec = CampaignSpec(("rigid", "poppy_seeds"), ("rigid", "poppy_seeds"), (0.04, 0.06),
+                        repeats=5)
+    jobs = spec.jobs()  # 40 jobs, 4 plans of 10 jobs each
+    tasks = batches(jobs, workers=2)  # pieces of at most 40 / 8 = 5
+    assert sorted(j.job_id for t in tasks for j in t) == sorted(j.job_id for j in jobs)
+    assert all(len(t) <= 5 for t in tasks) and len(tasks) == 8
+    for task in tasks:
+        assert len({(j.plan_terrain, j.target_apex_height_m) for j in task}) == 1
+    assert len(batches(jobs, workers=1000)) == len(jobs)  # one job each: nothing waits
