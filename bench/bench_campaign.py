@@ -27,6 +27,7 @@ start = time.perf_counter()
 records = list(execute_jobs(spec.jobs(), FastRunner()))
 wall = time.perf_counter() - start
 print(json.dumps({"wall_s": wall, "jumps": [r.wall_time_s for r in records],
+                  "cpu": [r.cpu_time_s for r in records],
                   "results": {r.job_id: r.result_dict() for r in records}}))
 """
 
@@ -48,6 +49,7 @@ def _parallel(heights: tuple[float, ...], workers: int, dask: bool) -> dict:
         records = list(execute_jobs(spec.jobs(), FastRunner(), workers=workers))
         wall = time.perf_counter() - start
     return {"wall_s": wall, "jumps": [r.wall_time_s for r in records],
+            "cpu": [r.cpu_time_s for r in records],
             "results": {r.job_id: r.result_dict() for r in records}}
 
 
@@ -72,8 +74,9 @@ def main() -> int:
         assert all(r["results"] == serial_results for r in runs), f"{name} differs from serial"
         wall = statistics.median(r["wall_s"] for r in runs)
         per_jump = statistics.median(t for r in runs for t in r["jumps"])
+        cpu = statistics.median(t for r in runs for t in r["cpu"])
         report[name] = {"wall_s": round(wall, 2), "median_jump_s": round(per_jump, 2),
-                        "speed_up": None}
+                        "median_jump_cpu_s": round(cpu, 2), "speed_up": None}
     base = report["serial"]["wall_s"]  # type: ignore[index]
     for name in rows:
         report[name]["speed_up"] = round(base / report[name]["wall_s"], 2)  # type: ignore
@@ -81,11 +84,12 @@ def main() -> int:
         print(json.dumps(report, indent=1))
     else:
         print(f"{report['jumps']} jumps, {args.workers} workers, results identical to serial")
-        print(f"{'backend':>10} {'wall s':>8} {'median jump s':>14} {'speed-up':>9}")
+        print(f"{'backend':>10} {'wall s':>8} {'median jump s':>14} {'(CPU s)':>8} "
+              f"{'speed-up':>9}")
         for name in rows:
             r = report[name]  # type: ignore[index]
             print(f"{name:>10} {r['wall_s']:8.2f} {r['median_jump_s']:14.2f} "
-                  f"{r['speed_up']:9.2f}")
+                  f"{r['median_jump_cpu_s']:8.2f} {r['speed_up']:9.2f}")
     return 0
 
 

@@ -197,6 +197,7 @@ class JumpRecord:
     factors: dict[str, float] = field(default_factory=dict)
     settled: bool | None = None
     wall_time_s: float = 0.0  # how long the job took (not part of the result)
+    cpu_time_s: float = 0.0  # CPU time of its process meanwhile (steadier under load)
     trajectory: dict[str, list[float]] | None = None  # time_s, stroke_m (z_m - z_r)
 
     @property
@@ -219,7 +220,7 @@ class JumpRecord:
         """The fields that make the result (no timing, no trajectory): equal for the same
         job wherever it ran."""
         data = self.to_dict()
-        del data["wall_time_s"], data["trajectory"]
+        del data["wall_time_s"], data["cpu_time_s"], data["trajectory"]
         return data
 
     def summary_dict(self) -> dict[str, Any]:
@@ -265,14 +266,17 @@ class JumpRunner(Protocol):
 
 def run_job_safely(runner: JumpRunner, job: Job) -> JumpRecord:
     """``runner(job)``, an exception turned into an "error" record (retried on re-run)."""
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     try:
-        return runner(job)
+        record = runner(job)
     except Exception as exc:  # a worker must report, not die: the campaign goes on
-        return JumpRecord(job.job_id, job.plan_terrain, job.exec_terrain,
-                          job.target_apex_height_m, job.repeat, "error",
-                          f"{type(exc).__name__}: {exc}",
-                          wall_time_s=time.perf_counter() - start)
+        record = JumpRecord(job.job_id, job.plan_terrain, job.exec_terrain,
+                            job.target_apex_height_m, job.repeat, "error",
+                            f"{type(exc).__name__}: {exc}",
+                            wall_time_s=time.perf_counter() - start)
+    if not record.cpu_time_s:
+        record.cpu_time_s = time.process_time() - start_cpu
+    return record
 
 
 # --- the fast runner: planner and simulator in this process ------------------------------
