@@ -1,13 +1,46 @@
-"""Analysis of recorded jumps (ROS-free).
+"""Analysis of jumps: recorded bags and campaigns of many jumps (ROS-free).
 
-Exports:
+* :mod:`~terrain_jump.analysis.frames`: ``apex_from_frames(bag, image_topic,
+  metres_per_pixel=..., zero_height_row=...)`` -> ``FrameReport``: the white-ball
+  tracker and the apex fit over a bag of camera frames only (recorded here or elsewhere);
+* :mod:`~terrain_jump.analysis.jump_report`: ``report_jump_bag(bag)`` -> ``JumpReport``: a
+  suite jump bag's apex re-detected from ``/rod_track`` beside the recorded ``/apex``
+  and the plan;
+* :mod:`~terrain_jump.analysis.campaign`: a campaign as data (:class:`CampaignSpec`,
+  its :class:`Job` s with stable ids), the :class:`JumpRunner` protocol and the
+  in-process :class:`FastRunner`, the resumable journal, serial / local-process /
+  Dask execution with identical results, per-group statistics and the summary files
+  and figures (:func:`run_campaign`, :func:`summarise`, :func:`write_outputs`).
 
-* ``frames``: ``apex_from_frames(bag, image_topic, metres_per_pixel=..., zero_height_row=...)``
-  -> ``FrameReport``: the white-ball tracker and the apex fit over a bag of camera
-  frames only (recorded here or elsewhere);
-* ``jump_report``: ``report_jump_bag(bag)`` -> ``JumpReport``: a suite jump bag's apex
-  re-detected from ``/rod_track`` beside the recorded ``/apex`` and the plan.
-
-Still to come (experiments issue): campaigns of many jumps, calibration of
-terrain and drive parameters from bags, the report's figure.
+Still to come (experiments issue): the campaign's ROS runner (the real pipeline, one
+bag per jump) and calibration of terrain and drive parameters from bags. Errors:
+:class:`~terrain_jump.analysis.campaign.CampaignError`.
 """
+
+from terrain_jump.analysis.campaign import (
+    CampaignError,
+    CampaignResult,
+    CampaignSpec,
+    FastRunner,
+    Job,
+    JumpRecord,
+    JumpRunner,
+    execute_jobs,
+    run_campaign,
+    summarise,
+    write_outputs,
+)
+
+__all__ = [
+    "CampaignError",
+    "CampaignResult",
+    "CampaignSpec",
+    "FastRunner",
+    "Job",
+    "JumpRecord",
+    "JumpRunner",
+    "execute_jobs",
+    "run_campaign",
+    "summarise",
+    "write_outputs",
+]

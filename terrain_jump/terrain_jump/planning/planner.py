@@ -497,8 +497,9 @@ def plan_landing(step: LandingInput) -> Landing:
     landing; the first that lands once (no bounce) within the force, stroke and rod-foot
     limits is taken, else the one within the limits with the fewest touchdowns and the
     lowest peak force. The choice is then run to rest, unless its screen already came
-    to rest (the same run: both start from rest and differ only in when they give up). Candidates whose command after
-    the apex would be faster than LANDING_MAX_SPEED_M_PER_S are skipped."""
+    to rest (the same run: both start from rest and differ only in when they give up).
+    Candidates whose command after the apex would be faster than
+    LANDING_MAX_SPEED_M_PER_S are skipped."""
     params, solution = step.params, step.solution
     t0 = time.perf_counter()
     apex = float(solution.time_s[-1])

@@ -93,7 +93,9 @@ def test_each_injected_fault_stops_the_motion_with_a_clear_error(
         expected: str) -> None:
     # Mid-jump: after 60 points taken (0.6 s), or 160 replies (about 110 into the motion).
     drive = drive_process(inject=[fault])
-    plugin = configure(rigid, drive.port, baud=115200, reply_timeout_s=0.1)
+    # A generous reply timeout: a loaded machine delays the drive process by tens of ms,
+    # which must not pass for the fault under test.
+    plugin = configure(rigid, drive.port, baud=115200, reply_timeout_s=0.5)
     schedule, segments = plan_segments(plan, SEGMENT_S)
     outcome = stream(plugin, schedule, segments)
     assert expected in outcome.error
