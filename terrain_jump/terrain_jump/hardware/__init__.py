@@ -11,10 +11,16 @@ Modules:
 * :mod:`~terrain_jump.hardware.registry`: plugins found by name through the
   ``terrain_jump.hardware`` entry-point group;
 * :mod:`~terrain_jump.hardware.loopback`: ``loopback``, the mock drive (a real-time
-  PVT buffer, no physics).
+  PVT buffer, no physics);
+* :mod:`~terrain_jump.hardware.sim`: ``sim``, the rig in simulation (the stepped plant
+  at the servo rate, model mismatch, noise, the camera);
+* :mod:`~terrain_jump.hardware.conformance`: ``PluginConformance``, the tests a
+  lab's own plugin runs (a base test class; every shipped plugin passes it);
+* :mod:`~terrain_jump.hardware.copley`: ``copley``, the Copley Accelnet driver (ASCII
+  serial) and the simulated drive it is tested against.
 
-Still to come here: the conformance tests a lab's plugin runs, the ``sim`` rig, the
-``copley`` driver and the ros2_control bridge.
+Imported by name, not here (each loads its own libraries): ``sim``, ``conformance``,
+``copley``. Still to come: Copley over CANopen and the ros2_control bridge.
 
 Errors: :class:`HardwareError` and its subclasses (:class:`UnknownPluginError`,
 :class:`PluginLoadError`, :class:`PluginCallError`).
