@@ -9,6 +9,9 @@ the interface's docstring, serialises plugin calls with a lock, times every
 call, and runs a watchdog thread: a call that has not returned within
 ``watchdog_timeout_s`` marks the component stalled and the watchdog calls
 ``plugin.emergency_stop`` itself (from its own thread, as the contract allows).
+Lifecycle transitions are not watched (as in ros2_control, they have no
+deadline): opening a link or waiting for DDS discovery takes seconds, and nothing
+moves during a transition.
 
 Exceptions of a plugin never escape: a transition that raises is an ERROR
 (through ``on_error``), a call that raises is ``ReturnType.ERROR`` with the
@@ -49,6 +52,9 @@ from terrain_jump.hardware.registry import PluginLoadError, UnknownPluginError, 
 from terrain_jump.parameter_spec import ParameterDefault
 from terrain_jump.params import ModelParams
 
+#: Plugin calls the watchdog leaves alone: the lifecycle transitions (no motion).
+_UNWATCHED_CALLS = frozenset({"on_configure", "on_activate", "on_deactivate", "on_cleanup",
+                              "on_shutdown", "on_error"})
 T = TypeVar("T")
 R = TypeVar("R", bound=Result)
 
@@ -206,6 +212,8 @@ class HardwareComponent:
             if current is None:
                 continue
             name, start, sequence = current
+            if name in _UNWATCHED_CALLS:
+                continue
             stuck_s = time.monotonic() - start
             if stuck_s > self.watchdog_timeout_s and sequence != self._watchdog_fired:
                 self._watchdog_fired = sequence

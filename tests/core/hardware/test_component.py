@@ -14,6 +14,7 @@ from terrain_jump.hardware.interface import (
     CallbackReturn,
     HardwarePlugin,
     LifecycleState,
+    PluginConfig,
     ReturnType,
     Segment,
     SegmentSchedule,
@@ -191,6 +192,23 @@ def test_the_watchdog_stops_a_stalled_call() -> None:
     # no motion until deactivate; then a clean start
     assert "emergency stop" in component.prepare_motion(SCHEDULE).message
     assert component.deactivate().ok and not component.stalled
+    assert component.activate().ok and component.prepare_motion(SCHEDULE).ok
+    component.shutdown()
+
+
+def test_a_slow_transition_does_not_trip_the_watchdog() -> None:
+    # Connecting (a serial handshake, DDS discovery) may take longer than any motion
+    # call may; the watchdog guards motion only, as ros2_control's transitions have no
+    # deadline.
+    class SlowConnect(LoopbackDrive):
+        def on_configure(self, config: PluginConfig) -> CallbackReturn:
+            time.sleep(0.5)
+            return super().on_configure(config)
+
+    component = HardwareComponent("slowconnect", plugin_class=SlowConnect,
+                                  watchdog_timeout_s=0.1)
+    assert component.configure(model(), "poppy_seeds").ok
+    assert not component.stalled and component.estop_reason == ""
     assert component.activate().ok and component.prepare_motion(SCHEDULE).ok
     component.shutdown()
 
