@@ -83,13 +83,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "sends (the link check).", int_range=(1, 1 << 20)),
 )
 
-# CDR sizes of a JointTrajectory (sequences carry a 4-byte length; strings a length and
-# a NUL; a Duration is two 4-byte integers; a Header a Time and a frame_id string).
-_SEQUENCE_BYTES = 4
-_DOUBLE_BYTES = 8
-_DURATION_BYTES = 8
-_HEADER_BYTES = 8 + 4 + 1
-_ENCAPSULATION_BYTES = 4
+_ENCAPSULATION_BYTES = 4  # CDR's representation identifier and options
 
 # JTC compares the last point's velocities with float epsilon.
 _FLOAT_EPSILON = 1.1920929e-07
@@ -131,14 +125,39 @@ def trajectory_points(segments: Sequence[Segment], *, start_position: float, z0_
     return points
 
 
-def message_bytes(point_count: int, joint_names: Sequence[str]) -> int:
-    """Bytes of the serialised JointTrajectory: one joint position and velocity per point,
-    no accelerations or efforts."""
-    names = _SEQUENCE_BYTES + sum(_SEQUENCE_BYTES + len(n.encode()) + 1 + 3 for n in joint_names)
+def message_bytes(point_count: int, joint_names: Sequence[str], *, frame_id: str = "") -> int:
+    """Bytes of the serialised JointTrajectory (CDR, as rmw sends it): one position and
+    velocity per joint and point, no accelerations or efforts.
+
+    CDR aligns each value to its own size from the start of the data (after the 4-byte
+    encapsulation header), so a point's doubles may need padding: walked, not multiplied.
+    """
+    offset = 0
+
+    def put(size: int, count: int = 1) -> None:
+        nonlocal offset
+        offset += (-offset) % size  # align to the value's size
+        offset += size * count
+
+    def put_string(text: str) -> None:
+        nonlocal offset
+        put(4)  # length
+        offset += len(text.encode()) + 1  # bytes and the NUL (chars: no alignment)
+
+    put(4, 2)  # header.stamp: sec, nanosec
+    put_string(frame_id)
+    put(4)  # joint_names length
+    for name in joint_names:
+        put_string(name)
+    put(4)  # points length
     joints = len(joint_names)
-    point = 4 * _SEQUENCE_BYTES + 2 * joints * _DOUBLE_BYTES + _DURATION_BYTES + 4
-    return _ENCAPSULATION_BYTES + _HEADER_BYTES + 3 + names + _SEQUENCE_BYTES + \
-        point_count * point
+    for _ in range(point_count):
+        for values in (joints, joints, 0, 0):  # positions, velocities, accelerations, effort
+            put(4)
+            if values:
+                put(8, values)
+        put(4, 2)  # time_from_start: sec, nanosec
+    return _ENCAPSULATION_BYTES + offset
 
 
 def validate_trajectory(joint_names: Sequence[str], points: Sequence[TrajectoryPoint],
@@ -246,11 +265,14 @@ class TrackingVerdict:
 class TrackingMonitor:
     """Whether the joint follows a trajectory sent at ``start_s`` (the bridge's clock).
 
-    ERROR (a message) when JointState stops coming for ``state_timeout_s``, when the
-    measured position stays more than ``path_tolerance`` off the reference for longer
-    than ``state_timeout_s`` (a controller that refused the trajectory holds the joint
-    where it was), or when the joint is not within ``goal_tolerance`` of the last point
-    ``goal_time_tolerance_s`` after the end. Positions in joint units.
+    ERROR (a message) when JointState stops coming for ``state_timeout_s``; when the
+    reference has gone more than ``path_tolerance`` from where the joint started and,
+    ``state_timeout_s`` later, the joint has not moved half as far (a controller that
+    refused the trajectory holds the joint where it was; a jump's stroke is shorter
+    than any timeout, so this is checked apart from the path); when the measured
+    position stays more than ``path_tolerance`` off the reference for longer than
+    ``state_timeout_s``; or when the joint is not within ``goal_tolerance`` of the last
+    point ``goal_time_tolerance_s`` after the end. Positions in joint units.
     """
 
     def __init__(self, trajectory: SplineTrajectory, start_s: float, *, state_timeout_s: float,
@@ -264,6 +286,10 @@ class TrackingMonitor:
         self.goal_time_tolerance_s = goal_time_tolerance_s
         self._off_since: float | None = None
         self._worst = 0.0
+        self._origin = trajectory.points[0].position
+        self._away_since: float | None = None  # when the reference left the origin
+        self._reference_excursion = 0.0
+        self._joint_excursion = 0.0
         self._done = False
         self._error = ""
 
@@ -285,6 +311,22 @@ class TrackingMonitor:
             return TrackingVerdict(reached, False, self._error)
         reference, _ = self.trajectory.sample(t)
         off = abs(measured - reference)
+        self._reference_excursion = max(self._reference_excursion,
+                                        abs(reference - self._origin))
+        self._joint_excursion = max(self._joint_excursion, abs(measured - self._origin))
+        if self._away_since is None and self._reference_excursion > self.path_tolerance:
+            self._away_since = now_s
+        still = self._joint_excursion < 0.5 * self.path_tolerance
+        if still and self._away_since is not None:
+            if now_s - self._away_since > self.state_timeout_s:
+                self._error = (
+                    f"the joint does not follow the trajectory: it moved "
+                    f"{self._joint_excursion:.4g} from where it started while the reference went "
+                    f"{self._reference_excursion:.4g} away ({now_s - self._away_since:.3g} s, "
+                    f"state_timeout_s {self.state_timeout_s:g}): the controller did not take "
+                    f"the trajectory (wrong joint name, not active?)")
+                return TrackingVerdict(reached, False, self._error)
+            return TrackingVerdict(reached, False, "")
         if t <= self.trajectory.end_time_s:
             if off > self.path_tolerance:
                 self._off_since = now_s if self._off_since is None else self._off_since
