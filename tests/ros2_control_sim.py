@@ -18,7 +18,8 @@ joint of the robot, which a controller without it refuses).
 
 On SIGTERM (or after ``--duration-s``) it writes ``--record-file``: every taken
 trajectory's samples (time since it arrived, the reference, the measured
-position), the refusals in JTC's words, and the plant's hop height.
+position), the refusals in JTC's words, the empty trajectories (stops) received, and the
+plant's hop height.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ class SimulatedController:
         self.hold = (args.start_position_m, 0.0)
         self.records: list[dict[str, Any]] = []
         self.refused: list[str] = []
+        self.stops = 0  # empty trajectories received
         self.halted = ""
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(JointTrajectory, f"/{args.controller_name}/joint_trajectory",
@@ -99,6 +101,7 @@ class SimulatedController:
             if not points:  # JTC on an empty trajectory: stop, hold the current position
                 self.trajectory = None
                 self.hold = (self.measured()[0], 0.0)
+                self.stops += 1
                 return
             reference = self._reference_locked(now)
             self.trajectory = SplineTrajectory(points, reference)
@@ -145,7 +148,7 @@ class SimulatedController:
 
     def record(self) -> dict[str, Any]:
         with self.lock:
-            return {"trajectories": self.records, "refused": self.refused,
+            return {"trajectories": self.records, "refused": self.refused, "stops": self.stops,
                     "hop_height_m": self.plant.hop_height_m, "halted": self.halted}
 
 

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from terrain_jump.execution import Executor  # noqa: E402
-from terrain_jump.execution.outcome import ExecutionStatus  # noqa: E402
+from terrain_jump.execution.outcome import ExecutionStatus, Feedback  # noqa: E402
 from terrain_jump.hardware.component import HardwareComponent  # noqa: E402
 from terrain_jump.hardware.conformance import PluginConformance  # noqa: E402
 from terrain_jump.hardware.interface import CallbackReturn, LifecycleState  # noqa: E402
@@ -173,6 +174,45 @@ def test_an_executor_jump_follows_the_plans_z_d(rigid: ModelParams, plan: Plan,
     # and the plant under it tracked that reference
     assert np.max(np.abs(measured - reference)) < 0.01
     assert record["hop_height_m"] == pytest.approx(plan.predicted_apex_height_m, abs=3e-3)
+
+
+def test_a_canceled_jump_stops_the_controller_with_an_empty_trajectory(
+        rigid: ModelParams, plan: Plan, controller: Any) -> None:
+    sim = controller()
+    c, message = component(rigid)
+    assert c.state is LifecycleState.ACTIVE, message
+    cancel = threading.Event()
+
+    def on_feedback(feedback: Feedback) -> None:
+        if feedback.progress > 0.02:  # a few points into the stroke
+            cancel.set()
+
+    result = Executor(c).execute(plan, cancel=cancel, on_feedback=on_feedback)
+    assert result.status is ExecutionStatus.CANCELED, result.message
+    c.shutdown()
+    record = sim.close()
+    assert record["stops"] == 1  # JTC's "stop and hold"
+    jump, hold = record["trajectories"]  # then the one-point hold where the joint was
+    assert hold["points"] == 1
+    # The jump's reference ended long before the plan's end (its samples stop at the stop).
+    last_t = jump["samples"][-1][0]
+    assert last_t < 0.5 * plan.command().end_time_s, last_t
+
+
+def test_a_controller_that_dies_mid_jump_is_a_clear_error(
+        rigid: ModelParams, plan: Plan, controller: Any) -> None:
+    sim = controller()
+    c, message = component(rigid)
+    assert c.state is LifecycleState.ACTIVE, message
+
+    def on_feedback(feedback: Feedback) -> None:
+        if feedback.progress > 0.02:
+            sim.kill()  # the controller_manager's process is gone: JointState stops
+
+    result = Executor(c).execute(plan, on_feedback=on_feedback)
+    assert result.status is ExecutionStatus.PLUGIN_ERROR
+    assert "no JointState of the joint within state_timeout_s = 0.5 s" in result.message
+    c.shutdown()
 
 
 def test_a_controller_that_refuses_the_trajectory_is_a_clear_error(

@@ -13,8 +13,14 @@ Modules:
 * :mod:`~terrain_jump.hardware.loopback`: ``loopback``, the mock drive (a real-time
   PVT buffer, no physics).
 
-Still to come here: the conformance tests a lab's plugin runs, the ``sim`` rig, the
-``copley`` driver and the ros2_control bridge.
+* :mod:`~terrain_jump.hardware.ros2_control`: the ROS-free half of the
+  ``ros2_control`` bridge (a plan's segments as joint trajectory points, the
+  joint_trajectory_controller's spline and checks, the tracking monitor); the plugin
+  itself, which talks ROS, is :mod:`terrain_jump.ros.ros2_control_bridge`.
+
+The conformance suite (:mod:`~terrain_jump.hardware.conformance`), the ``sim`` rig
+(:mod:`~terrain_jump.hardware.sim`) and the ``copley`` driver
+(:mod:`~terrain_jump.hardware.copley`) are imported from their modules.
 
 Errors: :class:`HardwareError` and its subclasses (:class:`UnknownPluginError`,
 :class:`PluginLoadError`, :class:`PluginCallError`).

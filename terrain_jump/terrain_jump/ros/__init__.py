@@ -11,6 +11,9 @@
 * :mod:`~terrain_jump.ros.clients`: clients of the running suite on their own
   Contexts (:class:`~terrain_jump.ros.clients.PlanJumpClient` for /plan_jump;
   the /execute_jump action client joins it);
+* :mod:`~terrain_jump.ros.ros2_control_bridge`: the ``ros2_control`` hardware plugin
+  (entry point ``ros2_control``): the plan as one JointTrajectory to a
+  joint_trajectory_controller, JointState back, on a Context of its own;
 * :mod:`~terrain_jump.ros.harness`: run a job against a sim suite of its own
   (launcher in the main thread, job in a worker, clean stop) and pick a free
   DDS domain; used by ``terrain-jump demo`` and ``bench/bench_service.py``.

@@ -79,7 +79,7 @@ def test_durations_split_into_seconds_and_nanoseconds() -> None:
 
 def test_the_message_grows_by_two_aligned_doubles_a_point() -> None:
     # a point: 4 lengths (4 bytes each), a position and a velocity (8 each, aligned to 8:
-    # 4 bytes of padding before each), a Duration (8): 56 bytes (the whole size against
+    # 4 bytes of padding before each), a Duration (8): 48 bytes (the whole size against
     # rclpy's own serialisation is in tests/nodes)
     assert message_bytes(12, ["hop"]) - message_bytes(10, ["hop"]) == 2 * (4 * 4 + 2 * 4 + 2 * 8
                                                                           + 8)
