@@ -247,6 +247,18 @@ def test_a_controller_that_is_not_there_fails_configure(rigid: ModelParams,
     assert "JointState on /joint_states has the joints ['hop_joint'], not 'knee'" in message
 
 
+def test_the_bridge_talks_on_its_own_domain(rigid: ModelParams, ros_domain_id: int,
+                                            controller: Any) -> None:
+    controller()  # on the run's domain (the environment's)
+    elsewhere = ros_domain_id + 101  # no node of this run there
+    c, message = component(rigid, ros_domain_id=elsewhere, connect_timeout_s=1.0)
+    assert c.state is LifecycleState.UNCONFIGURED
+    assert f"(ROS_DOMAIN_ID {elsewhere})" in message, message
+    c, message = component(rigid, ros_domain_id=ros_domain_id)
+    assert c.state is LifecycleState.ACTIVE, message
+    c.shutdown()
+
+
 @pytest.mark.skipif(importlib.util.find_spec("control_msgs") is not None,
                     reason="control_msgs is installed here")
 def test_use_action_without_control_msgs_says_so(rigid: ModelParams) -> None:
