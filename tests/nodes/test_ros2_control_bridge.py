@@ -166,14 +166,14 @@ def test_an_executor_jump_follows_the_plans_z_d(rigid: ModelParams, plan: Plan,
     t, reference, measured = samples[:, 0], samples[:, 1], samples[:, 2]
     command = plan.command()
     z_d, _, _ = command.evaluate(np.minimum(command.start_time_s + t, command.end_time_s))
-    start = reference[0] - (z_d[0] - command.evaluate(np.array([command.start_time_s]))[0][0])
-    # The controller's reference is the plan's z_d (relative to where the joint started)
+    z_start = float(command.evaluate(np.array([command.start_time_s]))[0][0])
+    # The joint started at rest at the controller's 0, so the reference must be z_d - z_d(0)
     # to the spline's error between 10 ms points (the stroke is several cm).
     assert np.ptp(z_d) > 0.02
-    assert np.max(np.abs(reference - (start + z_d - z_d[0] + (z_d[0] - z_d[0])))) < 2e-4
+    assert np.max(np.abs(reference - (z_d - z_start))) < 2e-4
     # and the plant under it tracked that reference
     assert np.max(np.abs(measured - reference)) < 0.01
-    assert record["hop_height_m"] == pytest.approx(plan.predicted_apex_height_m, abs=3e-3)
+    assert record["hop_height_m"] == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
 
 
 def test_a_canceled_jump_stops_the_controller_with_an_empty_trajectory(
