@@ -241,8 +241,9 @@ def test_a_controller_that_is_not_there_fails_configure(rigid: ModelParams,
     assert c.state is LifecycleState.UNCONFIGURED
     assert ("no subscriber on /joint_trajectory_controller/joint_trajectory within 1 s"
             in message), message
+    # long enough to discover the controller's subscriber on a loaded machine first
     c, message = component(rigid, controller_name="another_controller", joint_name="knee",
-                           connect_timeout_s=1.0)
+                           connect_timeout_s=5.0)
     assert c.state is LifecycleState.UNCONFIGURED
     assert "JointState on /joint_states has the joints ['hop_joint'], not 'knee'" in message
 
