@@ -19,8 +19,13 @@ Modules:
 * :mod:`~terrain_jump.hardware.copley`: ``copley``, the Copley Accelnet driver (ASCII
   serial) and the simulated drive it is tested against.
 
+* :mod:`~terrain_jump.hardware.ros2_control`: the ROS-free half of the
+  ``ros2_control`` bridge (a plan's segments as joint trajectory points, the
+  joint_trajectory_controller's spline and checks, the tracking monitor); the plugin
+  itself, which talks ROS, is :mod:`terrain_jump.ros.ros2_control_bridge`.
+
 Imported by name, not here (each loads its own libraries): ``sim``, ``conformance``,
-``copley``. Still to come: Copley over CANopen and the ros2_control bridge.
+``copley``, ``ros2_control``. Still to come: Copley over CANopen.
 
 Errors: :class:`HardwareError` and its subclasses (:class:`UnknownPluginError`,
 :class:`PluginLoadError`, :class:`PluginCallError`).
