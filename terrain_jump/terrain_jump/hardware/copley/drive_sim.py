@@ -36,6 +36,7 @@ import threading
 import time
 import tty
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from terrain_jump.hardware.copley import protocol as p
@@ -63,28 +64,30 @@ class DriveRecord:
     commands: int = 0
 
 
-class SimulatedCopleyDrive:
-    """A Copley Accelnet on a pty (see the module docstring). Start with :meth:`start`."""
+class PvtDriveCore:
+    """What every simulated Copley drive shares, whatever its transport: the PVT buffer,
+    the drive's clock and trajectory generator, the plant it moves, the record, and the
+    ``fault`` injection. A transport (the pty here, CANopen in :mod:`.canopen_sim`) feeds
+    :attr:`_buffer`, starts a move with :meth:`_begin_motion` and reads the state."""
+
+    #: The faults :meth:`inject` arms (a transport adds its own).
+    FAULTS: tuple[str, ...] = ("fault",)
 
     def __init__(
         self,
         params: ModelParams,
         *,
         counts_per_m: float = 1e6,
-        baud: int = p.POWER_ON_BAUD,
         buffer_depth: int = 32,
         servo_rate_hz: float = 1000.0,
         origin_counts: int = 0,
         start_position_m: float = 0.0,
         saturate_current: bool = True,
     ) -> None:
-        if baud not in p.SUPPORTED_BAUDS:
-            raise ValueError(f"baud must be one of {p.SUPPORTED_BAUDS}, got {baud}")
         if not counts_per_m > 0.0 or buffer_depth < 2 or not servo_rate_hz > 0.0:
             raise ValueError("counts_per_m and servo_rate_hz must be > 0, buffer_depth >= 2")
         self.params = params
         self.counts_per_m = counts_per_m
-        self.baud = baud
         self.buffer_depth = buffer_depth
         self.servo_period_s = 1.0 / servo_rate_hz
         self.origin_counts = origin_counts
@@ -93,13 +96,10 @@ class SimulatedCopleyDrive:
         self.record = DriveRecord()
         self._lock = threading.RLock()
         self._buffer: deque[p.PvtPoint] = deque()
-        self._desired_state = p.DESIRED_STATE_DISABLED
-        self._trajectory_mode = 0
-        self._latched = 0
         self._underflow = False
         self._moving = False
         self._plant = self._new_plant(origin_counts)
-        self._t0 = 0.0  # monotonic time of t 1
+        self._t0 = 0.0  # monotonic time of the start of the move
         self._segment_end_s = 0.0  # drive time the current segment ends
         self._current: p.PvtPoint | None = None  # the point the current segment starts from
         self._next: p.PvtPoint | None = None  # the point it ends at
@@ -110,48 +110,25 @@ class SimulatedCopleyDrive:
         self._stalled = False
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        self._master = self._slave = -1
-        self.port = ""
 
-    # --- set-up ------------------------------------------------------------------
-
-    def start(self) -> str:
-        """Open the pty pair and start the drive; returns the port path to connect to."""
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)  # no echo, no \r -> \n: a serial line, not a terminal
-        self.port = os.ttyname(self._slave)
-        for target in (self._serve, self._servo):
-            thread = threading.Thread(target=target, daemon=True, name=f"copley-sim-{target}")
+    def _start_threads(self, *targets: Callable[[], None]) -> None:
+        for target in targets:
+            thread = threading.Thread(target=target, daemon=True,
+                                      name=f"copley-sim-{target.__name__}")
             thread.start()
             self._threads.append(thread)
-        return self.port
 
-    def close(self) -> None:
-        """Stop the threads and close the pty."""
+    def _stop_threads(self) -> None:
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=2.0)
-        for fd in (self._master, self._slave):
-            if fd >= 0:
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-        self._master = self._slave = -1
 
-    def __enter__(self) -> SimulatedCopleyDrive:
-        self.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def summary(self, *, full: bool = False) -> dict[str, object]:
-        """What the drive is and did, as JSON-able data (``full``: every executed point)."""
+    def _common_summary(self, *, full: bool) -> dict[str, object]:
         with self._lock:
             out: dict[str, object] = {
-                "port": self.port, "baud": self.baud, "moving": self._moving,
-                "executed": len(self.record.executed), "underruns": self.record.underruns,
-                "errors_sent": list(self.record.errors_sent), "commands": self.record.commands,
-                "latched_faults": self._latched,
+                "moving": self._moving, "executed": len(self.record.executed),
+                "underruns": self.record.underruns, "errors_sent": list(self.record.errors_sent),
+                "commands": self.record.commands,
             }
             if full:
                 out["points"] = [[t, pt.time_ms, pt.position_counts,
@@ -163,13 +140,25 @@ class SimulatedCopleyDrive:
         return out
 
     def inject(self, kind: str, after: int = 0) -> None:
-        """Inject a fault: ``fault`` after ``after`` more points taken; ``drop_reply``,
-        ``garble_reply`` or ``stall`` after ``after`` more replies."""
-        if kind not in FAULT_KINDS:
-            raise ValueError(f"unknown fault {kind!r}; the drive knows {FAULT_KINDS}")
+        """Inject a fault: ``fault`` after ``after`` more points taken; the transport's
+        own kinds (dropped, garbled replies, a stall) after ``after`` more replies."""
+        if kind not in self.FAULTS:
+            raise ValueError(f"unknown fault {kind!r}; the drive knows {self.FAULTS}")
         with self._lock:
             base = len(self.record.executed) if kind == "fault" else self.record.commands
             self._faults[kind] = base + after
+
+    def _latch_fault(self) -> None:
+        """The injected ``fault`` fires: latch it and disable (the transport's registers)."""
+        raise NotImplementedError
+
+    def _begin_motion(self) -> None:
+        """Start consuming the buffer now (its first point is the start of the move)."""
+        self._current = self._next = None
+        self._t0 = time.monotonic()
+        self._moving = True
+        self._take(self._buffer.popleft(), 0.0)
+        self._drive_step(0.0)
 
     # --- state, in counts ----------------------------------------------------------
 
@@ -210,16 +199,6 @@ class SimulatedCopleyDrive:
         h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
         return h00 * a.position_counts + h10 * va + h01 * b.position_counts + h11 * vb
-
-    def _status(self) -> int:
-        bits = 0
-        if self._moving:
-            bits |= p.EventStatus.IN_MOTION
-        if self._latched:
-            bits |= p.EventStatus.LATCHED_FAULT
-        if self._desired_state == p.DESIRED_STATE_DISABLED:
-            bits |= p.EventStatus.SOFTWARE_DISABLED
-        return int(bits)
 
     # --- the servo loop ---------------------------------------------------------------
     # The drive's clock, buffer and trajectory generator live under the lock and are
@@ -274,8 +253,7 @@ class SimulatedCopleyDrive:
         fault_at = self._faults.get("fault")
         if self._moving and fault_at is not None and len(self.record.executed) >= fault_at:
             del self._faults["fault"]
-            self._latched |= FOLLOWING_ERROR
-            self._desired_state = p.DESIRED_STATE_DISABLED
+            self._latch_fault()
             self._finish_motion(t)
 
     def _take(self, point: p.PvtPoint, at_s: float) -> None:
@@ -304,6 +282,83 @@ class SimulatedCopleyDrive:
         self._held_counts = float(round(self._commanded_counts(t)))
         self._moving = False
         self._plant_work.append(None)
+
+
+class SimulatedCopleyDrive(PvtDriveCore):
+    """A Copley Accelnet on a pty (see the module docstring). Start with :meth:`start`."""
+
+    FAULTS = FAULT_KINDS
+
+    def __init__(
+        self,
+        params: ModelParams,
+        *,
+        counts_per_m: float = 1e6,
+        baud: int = p.POWER_ON_BAUD,
+        buffer_depth: int = 32,
+        servo_rate_hz: float = 1000.0,
+        origin_counts: int = 0,
+        start_position_m: float = 0.0,
+        saturate_current: bool = True,
+    ) -> None:
+        if baud not in p.SUPPORTED_BAUDS:
+            raise ValueError(f"baud must be one of {p.SUPPORTED_BAUDS}, got {baud}")
+        super().__init__(params, counts_per_m=counts_per_m, buffer_depth=buffer_depth,
+                         servo_rate_hz=servo_rate_hz, origin_counts=origin_counts,
+                         start_position_m=start_position_m, saturate_current=saturate_current)
+        self.baud = baud
+        self._desired_state = p.DESIRED_STATE_DISABLED
+        self._trajectory_mode = 0
+        self._latched = 0
+        self._master = self._slave = -1
+        self.port = ""
+
+    # --- set-up ------------------------------------------------------------------
+
+    def start(self) -> str:
+        """Open the pty pair and start the drive; returns the port path to connect to."""
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no \r -> \n: a serial line, not a terminal
+        self.port = os.ttyname(self._slave)
+        self._start_threads(self._serve, self._servo)
+        return self.port
+
+    def close(self) -> None:
+        """Stop the threads and close the pty."""
+        self._stop_threads()
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._master = self._slave = -1
+
+    def __enter__(self) -> SimulatedCopleyDrive:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def summary(self, *, full: bool = False) -> dict[str, object]:
+        """What the drive is and did, as JSON-able data (``full``: every executed point)."""
+        out: dict[str, object] = {"port": self.port, "baud": self.baud,
+                                  "latched_faults": self._latched}
+        out.update(self._common_summary(full=full))
+        return out
+
+    def _latch_fault(self) -> None:
+        self._latched |= FOLLOWING_ERROR
+        self._desired_state = p.DESIRED_STATE_DISABLED
+
+    def _status(self) -> int:
+        bits = 0
+        if self._moving:
+            bits |= p.EventStatus.IN_MOTION
+        if self._latched:
+            bits |= p.EventStatus.LATCHED_FAULT
+        if self._desired_state == p.DESIRED_STATE_DISABLED:
+            bits |= p.EventStatus.SOFTWARE_DISABLED
+        return int(bits)
 
     # --- the serial side ------------------------------------------------------------
 
@@ -475,11 +530,7 @@ class SimulatedCopleyDrive:
         if self._underflow or len(self._buffer) < 2 and not (
                 self._buffer and self._buffer[0].time_ms == 0):
             return p.error_reply(p.E_BUFFER_UNDERFLOW)
-        self._current = self._next = None
-        self._t0 = time.monotonic()
-        self._moving = True
-        self._take(self._buffer.popleft(), 0.0)
-        self._drive_step(0.0)
+        self._begin_motion()
         return p.ok_reply()
 
 

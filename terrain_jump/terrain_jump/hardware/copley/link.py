@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -45,6 +46,35 @@ class SerialLinkBudget:
         """What the link carries with nothing else on it."""
         return self.bytes_per_s / self.segment_bytes
 
+    @property
+    def segment_s(self) -> float:
+        """[s] one point on the wire."""
+        return self.segment_bytes / self.bytes_per_s
+
+    @property
+    def pass_s(self) -> float:
+        """[s] the polling of one pass of the host's loop on the wire."""
+        return self.pass_bytes / self.bytes_per_s
+
+
+class LinkCosts(Protocol):
+    """What :func:`predict_fill` needs of a link (serial here, CAN in :mod:`.can_link`)."""
+
+    @property
+    def buffer_depth(self) -> int: ...
+
+    @property
+    def max_batch(self) -> int: ...
+
+    @property
+    def segment_s(self) -> float: ...
+
+    @property
+    def pass_s(self) -> float: ...
+
+    @property
+    def segments_per_s(self) -> float: ...
+
 
 @dataclass(frozen=True)
 class FillPrediction:
@@ -54,13 +84,12 @@ class FillPrediction:
     dry_at_s: float | None  # [s] after t 1, the first segment whose point was not there
 
 
-def predict_fill(budget: SerialLinkBudget, segment_count: int,
+def predict_fill(budget: LinkCosts, segment_count: int,
                  segment_duration_s: float) -> FillPrediction:
     """Play the driver's loop forward (see the module docstring) for a uniform schedule."""
     if segment_count < 2:
         return FillPrediction(0, None)
-    byte_s = 1.0 / budget.bytes_per_s
-    seg_s, pass_s = budget.segment_bytes * byte_s, budget.pass_bytes * byte_s
+    seg_s, pass_s = budget.segment_s, budget.pass_s
     # The executor writes once before ``t 1``: one write's worth is pre-filled.
     prefill = min(budget.buffer_depth, budget.max_batch, segment_count)
     sent_at = np.full(segment_count, -math.inf)  # when each point was in the drive's buffer
@@ -124,7 +153,7 @@ def check_serial_link(schedule: SegmentSchedule, budget: SerialLinkBudget) -> Li
     return LinkCheck(False, message, carried, required, prediction.min_fill, utilisation)
 
 
-def shortest_segment_ms(duration_s: float, budget: SerialLinkBudget, *,
+def shortest_segment_ms(duration_s: float, budget: LinkCosts, *,
                         first_ms: int = 1) -> int | None:
     """The shortest whole-millisecond segment time (from ``first_ms``) whose schedule over
     ``duration_s`` the link feeds to the end; None if none up to 255 ms does. Its inverse

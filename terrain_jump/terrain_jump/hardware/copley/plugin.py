@@ -1,4 +1,8 @@
-"""``copley``: the Copley Accelnet driver (ASCII over RS-232; CANopen not yet).
+"""``copley``: the Copley Accelnet driver (ASCII over RS-232, or CANopen).
+
+With ``transport: canopen`` every call goes to :class:`.canopen_driver.CanopenCopley`
+(CiA 402 interpolated position mode, PVT segments on RPDO1, heartbeat); what
+follows describes the serial transport.
 
 Sequence, as in Copley's serial PVT example: configure opens the port at the
 drive's power-on 9600 baud, switches both ends to ``baud`` with
@@ -14,7 +18,7 @@ reply, a garbled reply or no reply within ``reply_timeout_s`` is an ERROR;
 deactivate and emergency_stop abort (``t 0``) and disable (``s r0x24 0``).
 
 A transition that cannot be done (a port that does not exist or is busy, no
-drive answering, a latched fault that will not clear, the canopen transport)
+drive answering, a latched fault that will not clear, no node on the CAN bus)
 raises :class:`CopleyConfigError` with the reason: the component reports its
 text and brings the plugin back to UNCONFIGURED through ``on_error`` (a bare
 FAILURE would carry no reason). The drive's faults surface in
@@ -31,13 +35,14 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from terrain_jump.hardware.copley import protocol as p
+from terrain_jump.hardware.copley.canopen_driver import CanopenCopley
+from terrain_jump.hardware.copley.errors import CopleyConfigError, DriveFaultError
 from terrain_jump.hardware.copley.link import SerialLinkBudget, check_serial_link
 from terrain_jump.hardware.copley.serial_driver import SerialLink, SerialPortError
 from terrain_jump.hardware.interface import (
     ActuatorState,
     BufferStatus,
     CallbackReturn,
-    HardwareError,
     HardwarePlugin,
     LinkCheck,
     PluginConfig,
@@ -59,20 +64,12 @@ _READ_REGISTERS = (p.Register.ACTUAL_POSITION, p.Register.COMMANDED_POSITION,
                    p.Register.EVENT_STATUS)
 
 
-class CopleyConfigError(HardwareError):
-    """The drive cannot be configured or enabled (the message says why)."""
-
-
-class DriveFaultError(p.CopleyProtocolError):
-    """The drive reports a latched fault (r0xa0 bit 22; which one in r0xa4)."""
-
-
 class CopleyDrive(HardwarePlugin):
     """A Copley Accelnet over its RS-232 ASCII interface (see the module docstring)."""
 
     PARAMETERS = (
         ParameterSpec("transport", "serial", "How to reach the drive: serial (ASCII over "
-                      "RS-232) or canopen (not implemented yet: refused)."),
+                      "RS-232) or canopen (CiA 402 over a CAN bus)."),
         ParameterSpec("port", "", "Serial device of the drive (/dev/ttyUSB0, a pty path)."),
         ParameterSpec("baud", 115200, "[bit/s] Serial rate to run at (the port opens at the "
                       "drive's power-on 9600 and switches with r0x90).",
@@ -81,6 +78,17 @@ class CopleyDrive(HardwarePlugin):
         ParameterSpec("can_channel", "copley", "python-can channel (canopen transport)."),
         ParameterSpec("node_id", 1, "[-] CANopen node id of the drive (canopen transport).",
                       int_range=(1, 127)),
+        ParameterSpec("bitrate", 1_000_000, "[bit/s] CAN bus bitrate (canopen transport; set "
+                      "on socketcan-like interfaces, used by the link check on all).",
+                      int_range=(10_000, 1_000_000)),
+        ParameterSpec("heartbeat_ms", 20, "[ms] Heartbeat period the drive is set to produce "
+                      "(0x1017; canopen transport).", int_range=(1, 1000)),
+        ParameterSpec("heartbeat_timeout_s", 0.25, "[s] A heartbeat older than this is a "
+                      "faulted drive (canopen transport).", float_range=(0.005, 10.0)),
+        ParameterSpec("sdo_turnaround_s", 0.001, "[s] The drive's SDO reply latency the link "
+                      "check assumes (canopen transport).", float_range=(0.0, 0.1)),
+        ParameterSpec("bus_load", 0.0, "[-] Share of the CAN bus other nodes' traffic takes, "
+                      "for the link check (canopen transport).", float_range=(0.0, 1.0)),
         ParameterSpec("counts_per_m", 1e6, "[counts/m] Encoder counts per metre of actuator "
                       "travel.", float_range=(1.0, 1e9)),
         # 10 ms: a 32-slot buffer then holds 320 ms, more than a loaded host's worst pause.
@@ -105,6 +113,7 @@ class CopleyDrive(HardwarePlugin):
         self._reset_motion()
         self._stopped = ""  # why an emergency stop happened ("" : none)
         self._last_read: tuple[float, int] | None = None
+        self._can: CanopenCopley | None = None  # the CANopen transport, when configured so
 
     def _reset_motion(self) -> None:
         self._start_counts = 0
@@ -130,8 +139,13 @@ class CopleyDrive(HardwarePlugin):
         params = config.parameters
         transport = str(params.get("transport", "serial"))
         if transport == "canopen":
-            self._fail("copley.transport 'canopen' is not implemented yet: use "
-                              "'serial'")
+            can = CanopenCopley()
+            try:
+                returned = can.on_configure(config)
+            finally:
+                self.last_message = can.last_message
+            self._can = can
+            return returned
         if transport not in TRANSPORTS:
             self._fail(f"copley.transport must be one of {TRANSPORTS}, got "
                               f"{transport!r}")
@@ -176,6 +190,8 @@ class CopleyDrive(HardwarePlugin):
             link.command(p.get_command(p.Register.EVENT_STATUS))
 
     def on_activate(self) -> CallbackReturn:
+        if self._can is not None:
+            return self._can.on_activate()
         link = self._require_link()
         try:
             link.command(p.set_command(p.Register.DESIRED_STATE, p.DESIRED_STATE_DISABLED))
@@ -194,6 +210,8 @@ class CopleyDrive(HardwarePlugin):
         return CallbackReturn.SUCCESS
 
     def on_deactivate(self) -> CallbackReturn:
+        if self._can is not None:
+            return self._can.on_deactivate()
         link = self._require_link()
         try:
             link.command(p.trajectory_command(0))
@@ -205,15 +223,24 @@ class CopleyDrive(HardwarePlugin):
         return CallbackReturn.SUCCESS
 
     def on_cleanup(self) -> CallbackReturn:
+        if self._can is not None:
+            can, self._can = self._can, None
+            return can.on_cleanup()
         self._close(back_to_power_on=True)
         return CallbackReturn.SUCCESS
 
     def on_shutdown(self) -> CallbackReturn:
+        if self._can is not None:
+            can, self._can = self._can, None
+            return can.on_shutdown()
         self._disable_quietly()
         self._close(back_to_power_on=True)
         return CallbackReturn.SUCCESS
 
     def on_error(self) -> CallbackReturn:
+        if self._can is not None:
+            can, self._can = self._can, None
+            return can.on_error()
         self._disable_quietly()
         self._close(back_to_power_on=False)
         return CallbackReturn.SUCCESS
@@ -247,6 +274,8 @@ class CopleyDrive(HardwarePlugin):
     # --- state -----------------------------------------------------------------------
 
     def read(self) -> ReadResult:
+        if self._can is not None:
+            return self._can.read()
         link = self._require_link()
         try:
             position, commanded, status = (link.command(p.get_command(r)).value
@@ -279,12 +308,16 @@ class CopleyDrive(HardwarePlugin):
     # --- motion --------------------------------------------------------------------------
 
     def segment_timing(self) -> SegmentTiming:
+        if self._can is not None:
+            return self._can.segment_timing()
         return SegmentTiming(default_s=self._segment_ms * 1e-3, min_s=1e-3,
                              max_s=p.MAX_SEGMENT_MS * 1e-3, quantum_s=1e-3)
 
     def buffer_status(self) -> BufferStatus:
         """Free slots (``g r0x115``) and the drive's status (``g r0xa0``): raises
         :class:`DriveFaultError` on a latched fault, the link's errors as they come."""
+        if self._can is not None:
+            return self._can.buffer_status()
         link = self._require_link()
         if not self._stopped and self._schedule is not None:
             self._free = link.command(p.get_command(p.Register.PVT_BUFFER)).value
@@ -323,6 +356,8 @@ class CopleyDrive(HardwarePlugin):
                                 max(1, int(self._max_write_s / seg_s)))
 
     def check_link(self, schedule: SegmentSchedule) -> LinkCheck:
+        if self._can is not None:
+            return self._can.check_link(schedule)
         ms = schedule.segment_duration_s * 1e3
         if not self.segment_timing().accepts(schedule.segment_duration_s):
             return LinkCheck(False, f"a Copley PVT segment lasts a whole 1-{p.MAX_SEGMENT_MS} "
@@ -337,6 +372,8 @@ class CopleyDrive(HardwarePlugin):
         return check_serial_link(schedule, self.link_budget(start))
 
     def prepare_motion(self, schedule: SegmentSchedule) -> Result:
+        if self._can is not None:
+            return self._can.prepare_motion(schedule)
         if self._stopped:
             return Result.error(f"stopped ({self._stopped}): deactivate first")
         check = self.check_link(schedule)
@@ -356,6 +393,8 @@ class CopleyDrive(HardwarePlugin):
         return Result.success()
 
     def write(self, segments: Sequence[Segment]) -> WriteResult:
+        if self._can is not None:
+            return self._can.write(segments)
         if self._stopped:
             return WriteResult(ReturnType.ERROR, f"stopped ({self._stopped})")
         if self._schedule is None:
@@ -392,6 +431,8 @@ class CopleyDrive(HardwarePlugin):
         return WriteResult(ReturnType.OK, "", accepted)
 
     def start_motion(self) -> Result:
+        if self._can is not None:
+            return self._can.start_motion()
         if self._stopped:
             return Result.error(f"stopped ({self._stopped})")
         try:
@@ -402,6 +443,8 @@ class CopleyDrive(HardwarePlugin):
         return Result.success()
 
     def end_motion(self) -> Result:
+        if self._can is not None:
+            return self._can.end_motion()
         if self._last_point is not None and not self._last_point_final:
             # The move ends on a point with T = 0: repeat the last one so marked.
             last = self._last_point
@@ -416,6 +459,8 @@ class CopleyDrive(HardwarePlugin):
         return Result.success()
 
     def emergency_stop(self, reason: str) -> Result:
+        if self._can is not None:
+            return self._can.emergency_stop(reason)
         self._stopped = reason or "emergency stop"
         link = self._link
         if link is None:
