@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +53,31 @@ def parameters(port: str, **overrides: ParameterDefault) -> dict[str, ParameterD
                                  declared_parameters(CopleyDrive).items()}
     values.update(port=port, counts_per_m=COUNTS_PER_M, **overrides)
     return values
+
+
+def can_parameters(channel: str, **overrides: ParameterDefault) -> dict[str, ParameterDefault]:
+    """The plugin's parameters for the CANopen transport on this python-can channel
+    (``virtual`` unless overridden)."""
+    values = parameters("", transport="canopen", can_channel=channel)
+    values.update(overrides)
+    return values
+
+
+def configure_can(rigid: ModelParams, channel: str,
+                  **overrides: ParameterDefault) -> CopleyDrive:
+    """A configured and activated plugin over CANopen (asserts both transitions succeed)."""
+    plugin = CopleyDrive()
+    config = PluginConfig(rigid, "rigid", can_parameters(channel, **overrides))
+    assert plugin.on_configure(config) is CallbackReturn.SUCCESS, plugin.last_message
+    assert plugin.on_activate() is CallbackReturn.SUCCESS, plugin.last_message
+    return plugin
+
+
+def unique_multicast_group() -> str:
+    """A udp_multicast channel (an IPv4 group) of this test alone: processes of other
+    tests on this machine use other groups, so their frames never meet."""
+    token = uuid.uuid4().int
+    return f"239.{74 + token % 100}.{token >> 8 & 0xFF}.{1 + (token >> 16) % 254}"
 
 
 def configure(rigid: ModelParams, port: str, **overrides: ParameterDefault) -> CopleyDrive:
@@ -119,12 +145,18 @@ class DriveProcess:
     (sharing the tests' interpreter, its threads would wait on the host's for the GIL).
     Its state is read from its status file; :meth:`close` returns its record."""
 
-    def __init__(self, directory: Path, *, baud: int = 9600, inject: Sequence[str] = ()) -> None:
+    def __init__(self, directory: Path, *, baud: int = 9600, inject: Sequence[str] = (),
+                 can_channel: str | None = None) -> None:
+        """A serial drive on a pty, or with ``can_channel`` a CANopen drive on that
+        udp_multicast group (its :attr:`port` is then the channel)."""
         directory.mkdir(parents=True, exist_ok=True)
         self.status_path = directory / "drive-status.json"
         self.record_path = directory / "drive-record.json"
-        argv = [sys.executable, "-m", "terrain_jump.cli", "drive-sim", "--transport", "serial",
-                "--baud", str(baud), "--origin-counts", str(ORIGIN_COUNTS),
+        link = (["--transport", "serial", "--baud", str(baud)] if can_channel is None else
+                ["--transport", "can", "--can-interface", "udp_multicast", "--can-channel",
+                 can_channel])
+        argv = [sys.executable, "-m", "terrain_jump.cli", "drive-sim", *link,
+                "--origin-counts", str(ORIGIN_COUNTS),
                 "--counts-per-m", str(COUNTS_PER_M), "--status-file", str(self.status_path),
                 "--record-file", str(self.record_path), "--duration-s", "240"]
         for spec in inject:
@@ -133,7 +165,8 @@ class DriveProcess:
                                         text=True)
         assert self.process.stdout is not None
         self.port = self.process.stdout.readline().strip()
-        assert self.port.startswith("/dev/"), self.process.stderr.read() if \
+        expected = "/dev/" if can_channel is None else can_channel
+        assert self.port.startswith(expected), self.process.stderr.read() if \
             self.process.stderr else ""
 
     def status(self) -> dict[str, Any]:

@@ -1,5 +1,9 @@
 """A simulated Copley drive on a pseudo-terminal: the ASCII protocol, a PVT buffer, the plant.
 
+:class:`PvtDriveCore` is what any simulated Copley drive is, whatever its link
+(the buffer, the clock, the trajectory generator, the plant, the record);
+:class:`SimulatedCopleyDrive` puts it on a pty, :mod:`.canopen_sim` on a CAN bus.
+
 :class:`SimulatedCopleyDrive` owns a pty pair; a driver opens :attr:`port`
 (the slave's path) as it would ``/dev/ttyUSB0``. The drive reads commands on
 the master side and answers as an Accelnet does (:mod:`.protocol`), paced at
@@ -151,6 +155,14 @@ class PvtDriveCore:
     def _latch_fault(self) -> None:
         """The injected ``fault`` fires: latch it and disable (the transport's registers)."""
         raise NotImplementedError
+
+    def summary(self, *, full: bool = False) -> dict[str, object]:
+        """What the drive is and did, as JSON-able data (``full``: every executed point)."""
+        return self._common_summary(full=full)
+
+    def close(self) -> None:
+        """Stop the drive (a transport also closes its link)."""
+        self._stop_threads()
 
     def _begin_motion(self) -> None:
         """Start consuming the buffer now (its first point is the start of the move)."""

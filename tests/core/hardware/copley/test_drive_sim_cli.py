@@ -36,7 +36,10 @@ def test_the_standalone_drive_prints_its_port_and_the_plugin_drives_it(
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--transport", "can"], "the CANopen drive is not implemented yet"),
+    (["--transport", "can", "--inject", "garble_reply:1"], "unknown fault 'garble_reply'"),
+    (["--transport", "can", "--node-id", "0"], "--node-id must be in [1, 127]"),
+    (["--transport", "can", "--can-interface", "socketcan", "--can-channel",
+      "no-such-can-device"], "cannot open CAN interface 'socketcan'"),
     (["--inject", "smoke:3"], "unknown fault 'smoke'"),
     (["--inject", "stall:x"], "N must be a whole number"),
     (["--terrain", "lava"], "unknown terrain 'lava'"),

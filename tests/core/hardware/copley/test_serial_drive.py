@@ -152,14 +152,6 @@ def test_a_busy_port_fails_configure_clearly(rigid: ModelParams,
             plugin.on_configure(config)
 
 
-def test_canopen_is_refused_until_it_is_implemented(rigid: ModelParams) -> None:
-    plugin = CopleyDrive()
-    config = PluginConfig(rigid, "rigid",
-                          parameters("/dev/null", transport="canopen"))
-    with pytest.raises(CopleyConfigError, match="'canopen' is not implemented yet"):
-        plugin.on_configure(config)
-
-
 def test_a_port_with_no_drive_behind_it_fails_configure(rigid: ModelParams) -> None:
     import os
     import tty
