@@ -72,6 +72,11 @@ def add_parser(subparsers: Any) -> None:
                         help="no background cold solves (the idle machine's figures)")
     stream.add_argument("--params-dir", type=Path, default=None, metavar="DIR",
                         help="directory with robot.yaml and terrains/")
+    stream.add_argument("--driver", choices=["copley"], default=None,
+                        help="instead: the copley driver against its simulated drive over "
+                        "serial at 115200 baud and CANopen at 1 Mbit/s (buffer minimum fill, "
+                        "link utilisation, highest sustained segment rate); give --height "
+                        "the top of the reachable range for its longest plan")
     stream.add_argument("--json", action="store_true", help="print one JSON object")
     stream.set_defaults(func=run_bench_stream)
     bench.set_defaults(func=lambda args: report_error(
@@ -176,6 +181,15 @@ def run_bench_stream(args: argparse.Namespace) -> int:
     if outcome.plan is None:
         return report_error(where, f"no plan to stream: {outcome.message}")
     load = None if args.no_load else (lambda: _cold_solve_load(args.terrain, args.params_dir))
+    if args.driver == "copley":
+        try:
+            with (load() if load is not None else contextlib.nullcontext()):
+                rows = stream_bench.copley_rows(outcome.plan, params, repeats=args.repeats,
+                                                progress=progress)
+        except stream_bench.BenchError as exc:
+            return report_error(where, str(exc), EXIT_FAILED)
+        print(json.dumps(rows, indent=1) if args.json else stream_bench.format_copley_table(rows))
+        return EXIT_FAILED if rows["failed"] else 0
     try:
         result = stream_bench.run(
             outcome.plan, params, plugin=args.plugin, repeats=args.repeats, load=load,

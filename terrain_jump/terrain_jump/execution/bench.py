@@ -222,3 +222,112 @@ def format_table(result: dict[str, Any]) -> str:
         f"{g['worst_min_buffer_fill']} of {result['buffer_depth']})",
     ]
     return "\n".join(lines)
+
+
+# --- the Copley driver over its two links (``bench stream --driver copley``) ------------------
+
+COPLEY_SERIAL_BAUD = 115200
+COPLEY_CAN_BITRATE = 1_000_000
+COPLEY_COUNTS_PER_M = 1e6
+
+
+def copley_rows(plan: Plan, model: ModelParams, *, repeats: int = 1,
+                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The ``copley`` plugin streaming ``plan`` through the executor to the simulated drive,
+    over serial at 115200 baud (a pty) and over CANopen at 1 Mbit/s (a virtual CAN bus):
+    per link the buffer's minimum fill (measured, worst of the repeats; and predicted),
+    the link's utilisation (segments/s the plan needs over what the link carries), and
+    the highest segment rate the link sustains for a jump this long (the shortest
+    whole-millisecond segment time whose buffer never runs dry, inverted)."""
+    from terrain_jump.hardware.copley import CopleyDrive
+    from terrain_jump.hardware.copley.canopen_sim import CanopenSimulatedDrive
+    from terrain_jump.hardware.copley.drive_sim import PvtDriveCore, SimulatedCopleyDrive
+    from terrain_jump.hardware.copley.link import shortest_segment_ms
+
+    rows: list[dict[str, Any]] = []
+    for link in ("serial", "can"):
+        start = float(plan.z_d[0])
+        drive: PvtDriveCore
+        if link == "serial":
+            serial = SimulatedCopleyDrive(model, counts_per_m=COPLEY_COUNTS_PER_M,
+                                          start_position_m=start)
+            port = serial.start()
+            drive = serial
+            parameters: dict[str, object] = {"port": port, "baud": COPLEY_SERIAL_BAUD}
+            name = f"serial {COPLEY_SERIAL_BAUD} baud"
+        else:
+            channel = f"bench-{time.monotonic_ns()}"
+            can_drive = CanopenSimulatedDrive(model, can_channel=channel,
+                                              counts_per_m=COPLEY_COUNTS_PER_M,
+                                              start_position_m=start)
+            can_drive.start()
+            drive = can_drive
+            parameters = {"transport": "canopen", "can_channel": channel,
+                          "bitrate": COPLEY_CAN_BITRATE}
+            name = f"CANopen {COPLEY_CAN_BITRATE} bit/s"
+        parameters["counts_per_m"] = COPLEY_COUNTS_PER_M
+        component = HardwareComponent("copley")
+        try:
+            started = component.configure(model, plan.terrain, parameters)
+            if started.ok:
+                started = component.activate()
+            if not started.ok:
+                raise BenchError(f"copley over {name} does not start: {started.message}")
+            executor = Executor(component)
+            prepared = executor.prepare(plan)
+            results = [executor.execute(plan) for _ in range(repeats)]
+            plugin = component.plugin
+            assert isinstance(plugin, CopleyDrive)
+            fastest_ms = shortest_segment_ms(prepared.schedule.duration_s, plugin.link_costs())
+        finally:
+            component.shutdown()
+            drive.close()
+        check = prepared.link
+        row: dict[str, Any] = {
+            "link": name, "segment_ms": prepared.schedule.segment_duration_s * 1e3,
+            "segments": prepared.schedule.segment_count,
+            "duration_s": prepared.schedule.duration_s,
+            "statuses": [r.status.value for r in results],
+            "failures": [r.message for r in results if r.status.value != "succeeded"],
+            "buffer_depth": results[0].buffer_depth,
+            "min_buffer_fill": min(r.min_buffer_fill for r in results),
+            "underruns": max(r.underruns for r in results),
+            "predicted_min_fill": None if check is None else check.predicted_min_fill,
+            "link_segments_per_s": None if check is None else check.link_segments_per_s,
+            "link_utilisation": None if check is None else check.utilisation,
+            "fastest_segment_ms": fastest_ms,
+            "highest_segment_rate_hz": None if fastest_ms is None else 1e3 / fastest_ms,
+        }
+        rows.append(row)
+        if progress is not None:
+            progress(f"copley over {name}: {', '.join(row['statuses'])}, min fill "
+                     f"{row['min_buffer_fill']}/{row['buffer_depth']}")
+    return {"driver": "copley", "plan_id": plan.id, "terrain": plan.terrain,
+            "repeats": repeats, "rows": rows,
+            "failed": sum(len(r["failures"]) for r in rows)}
+
+
+def format_copley_table(result: dict[str, Any]) -> str:
+    """The Copley rows as a text table."""
+    def opt(value: float | None, fmt: str) -> str:
+        return "-" if value is None else format(value, fmt)
+
+    lines = [f"copley streaming benchmark: plan {result['plan_id']} on {result['terrain']}, "
+             f"{result['repeats']} jump(s) per link, against the simulated drive",
+             f"{'link':<24} {'segment':>8} {'points':>7} {'min fill':>9} {'predicted':>9} "
+             f"{'utilisation':>11} {'carried/s':>10} {'max rate/s':>10}"]
+    for row in result["rows"]:
+        lines.append(
+            f"{row['link']:<24} {row['segment_ms']:>6g}ms {row['segments']:>7} "
+            f"{row['min_buffer_fill']:>5}/{row['buffer_depth']:<3} "
+            f"{opt(row['predicted_min_fill'], 'd'):>9} "
+            f"{opt(row['link_utilisation'], '.1%'):>11} "
+            f"{opt(row['link_segments_per_s'], '.0f'):>10} "
+            f"{opt(row['highest_segment_rate_hz'], '.0f'):>10}")
+        for failure in row["failures"]:
+            lines.append(f"  failed: {failure}")
+    lines.append("min fill: the buffer's lowest fill while points were still to come (worst "
+                 "repeat); utilisation: the plan's segments/s over what the link carries; "
+                 "max rate: the highest segment rate the link feeds for a jump this long "
+                 "(1000/s is the 1 ms floor of a Copley segment).")
+    return "\n".join(lines)

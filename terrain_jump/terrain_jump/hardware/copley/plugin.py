@@ -37,7 +37,7 @@ from typing import NoReturn
 from terrain_jump.hardware.copley import protocol as p
 from terrain_jump.hardware.copley.canopen_driver import CanopenCopley
 from terrain_jump.hardware.copley.errors import CopleyConfigError, DriveFaultError
-from terrain_jump.hardware.copley.link import SerialLinkBudget, check_serial_link
+from terrain_jump.hardware.copley.link import LinkCosts, SerialLinkBudget, check_serial_link
 from terrain_jump.hardware.copley.serial_driver import SerialLink, SerialPortError
 from terrain_jump.hardware.interface import (
     ActuatorState,
@@ -354,6 +354,13 @@ class CopleyDrive(HardwarePlugin):
         seg_s = p.transmission_s(segment, self._baud)
         return SerialLinkBudget(self._baud, self._depth, segment, poll + read,
                                 max(1, int(self._max_write_s / seg_s)))
+
+    def link_costs(self) -> LinkCosts:
+        """The configured transport's link costs (serial bytes or CAN frames), for
+        :func:`.link.shortest_segment_ms` and benchmarks."""
+        if self._can is not None:
+            return self._can.link_budget()
+        return self.link_budget()
 
     def check_link(self, schedule: SegmentSchedule) -> LinkCheck:
         if self._can is not None:
