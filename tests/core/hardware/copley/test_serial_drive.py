@@ -37,7 +37,13 @@ def test_a_planned_jump_executes_to_the_count_and_never_runs_dry(
         rigid: ModelParams, plan: Plan, drive_process: Callable[..., DriveProcess]) -> None:
     drive = drive_process(baud=9600)
     plugin = configure(rigid, drive.port, baud=115200)
-    assert drive.status()["baud"] == 115200  # switched from the power-on 9600 with r0x90
+    # Switched from the power-on 9600 with r0x90 (the status file is rewritten every 50 ms:
+    # polled, bounded by a count).
+    for _ in range(100):
+        if drive.status()["baud"] == 115200:
+            break
+        time.sleep(0.02)
+    assert drive.status()["baud"] == 115200
     schedule, segments = plan_segments(plan, SEGMENT_S)
     check = plugin.check_link(schedule)
     assert check.ok, check.message
