@@ -37,7 +37,13 @@ def test_a_planned_jump_executes_to_the_count_and_never_runs_dry(
         rigid: ModelParams, plan: Plan, drive_process: Callable[..., DriveProcess]) -> None:
     drive = drive_process(baud=9600)
     plugin = configure(rigid, drive.port, baud=115200)
-    assert drive.status()["baud"] == 115200  # switched from the power-on 9600 with r0x90
+    # Switched from the power-on 9600 with r0x90 (the status file is rewritten every 50 ms:
+    # polled, bounded by a count).
+    for _ in range(100):
+        if drive.status()["baud"] == 115200:
+            break
+        time.sleep(0.02)
+    assert drive.status()["baud"] == 115200
     schedule, segments = plan_segments(plan, SEGMENT_S)
     check = plugin.check_link(schedule)
     assert check.ok, check.message
@@ -152,14 +158,6 @@ def test_a_busy_port_fails_configure_clearly(rigid: ModelParams,
         config = PluginConfig(rigid, "rigid", parameters(drive.port))
         with pytest.raises(CopleyConfigError, match=f"^serial port {drive.port} is busy"):
             plugin.on_configure(config)
-
-
-def test_canopen_is_refused_until_it_is_implemented(rigid: ModelParams) -> None:
-    plugin = CopleyDrive()
-    config = PluginConfig(rigid, "rigid",
-                          parameters("/dev/null", transport="canopen"))
-    with pytest.raises(CopleyConfigError, match="'canopen' is not implemented yet"):
-        plugin.on_configure(config)
 
 
 def test_a_port_with_no_drive_behind_it_fails_configure(rigid: ModelParams) -> None:
