@@ -51,7 +51,12 @@ from terrain_jump.planning.request import (
     check_target,
     check_time_limit,
 )
-from terrain_jump.simulation.simulator import SimulationResult, simulate
+from terrain_jump.simulation.simulator import (
+    MAX_REST_WAIT_S,
+    SimulationResult,
+    run_prefix,
+    simulate,
+)
 
 __all__ = [
     "Aim",
@@ -380,6 +385,7 @@ LANDING_RETURN_S = 0.3  # then the return to z_d = 0 (slow: 0.1 m/s at most)
 # A candidate is screened over this long after its command's end (bounces come within
 # it); the one chosen is then run to rest.
 LANDING_SCREEN_S = 0.4
+LANDING_PROBE_S = 0.5  # the touchdown is looked for this long after the probe's command
 # The landing command's speed bound [m/s]: below what the planner's own plans command
 # before the apex (0.3-1.3 m/s over the paper's ranges), so the drive follows it.
 LANDING_MAX_SPEED_M_PER_S = 1.0
@@ -496,9 +502,12 @@ def plan_landing(step: LandingInput) -> Landing:
     simulated (without the current limit, so a force beyond it shows) through its
     landing; the first that lands once (no bounce) within the force, stroke and rod-foot
     limits is taken, else the one within the limits with the fewest touchdowns and the
-    lowest peak force. The choice is then run to rest, unless its screen already came
-    to rest (the same run: both start from rest and differ only in when they give up). Candidates whose command after
-    the apex would be faster than LANDING_MAX_SPEED_M_PER_S are skipped."""
+    lowest peak force. Every run branches at the apex from one run of the solution's
+    command (:func:`~terrain_jump.simulation.simulator.run_prefix`). A screen gives up
+    LANDING_SCREEN_S after its command's end unless its settling is in closed form by
+    then (no event and no limit can come any more, so it goes on to rest cheaply); a
+    choice whose screen gave up is run to rest. Candidates whose command after the apex
+    would be faster than LANDING_MAX_SPEED_M_PER_S are skipped."""
     params, solution = step.params, step.solution
     t0 = time.perf_counter()
     apex = float(solution.time_s[-1])
@@ -506,24 +515,27 @@ def plan_landing(step: LandingInput) -> Landing:
     brake = _brake(solution)
     t_pre = max(_pre_landing_time(params, solution), (brake[0] or [apex])[0] + 1e-3)
     touchdowns: dict[float, float | None] = {}
+    # Every candidate's command begins with the solution's: its run up to the apex is
+    # integrated once and each candidate branches from it.
+    prefix = run_prefix(params, HermiteCommand.from_samples(
+        solution.time_s, solution.command[0], solution.command[1]), rtol=VERIFY_RTOL,
+        atol=VERIFY_ATOL, saturate_current=False)
     best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList],
                 SimulationResult] | None = None
     for index, candidate in enumerate(LANDING_CANDIDATES):
         pre = candidate[0]
         if pre not in touchdowns:  # touchdown with this extension held
             probe = _landing_samples(t_pre, None, candidate, brake)
-            run = simulate(params, _whole_command(solution, probe), rtol=VERIFY_RTOL,
-                           atol=VERIFY_ATOL, saturate_current=False, post_apex_s=1.0)
-            touchdowns[pre] = next((e.time_s for e in run.events
-                                    if e.name == "landing" and e.time_s > apex), None)
+            touchdowns[pre] = prefix.first_landing_s(_whole_command(solution, probe),
+                                                     within_s=LANDING_PROBE_S)
         samples = _landing_samples(t_pre, touchdowns[pre], candidate, brake)
         command = _whole_command(solution, samples)
         t_fine = np.linspace(apex, samples[0][-1], 400)
         if float(np.max(np.abs(command.evaluate(t_fine)[1]))) > speed_limit:
             continue
-        screen = simulate(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
-                          saturate_current=False, until="rest",
-                          max_rest_wait_s=LANDING_SCREEN_S)
+        screen = simulate(params, command, prefix=prefix, until="rest",
+                          max_rest_wait_s=LANDING_SCREEN_S,
+                          closed_form_wait_s=MAX_REST_WAIT_S)
         landings, force, stroke, rod_foot = _landing_figures(params, screen, apex)
         inside = max(force, stroke, rod_foot) <= 1.0
         key = (0.0 if inside else 1.0, float(landings), force)
@@ -537,8 +549,8 @@ def plan_landing(step: LandingInput) -> Landing:
                        time_taken_s=time.perf_counter() - t0)
     _, index, samples, whole = best
     if not whole.settled:  # the screen gave up before rest: run the choice to rest
-        whole = simulate(params, _whole_command(solution, samples), rtol=VERIFY_RTOL,
-                         atol=VERIFY_ATOL, saturate_current=False, until="rest")
+        whole = simulate(params, _whole_command(solution, samples), prefix=prefix,
+                         until="rest")
     landings, force, stroke, rod_foot = _landing_figures(params, whole, apex)
     return Landing(samples[0], samples[1], samples[2], whole, landings, force, stroke,
                    rod_foot, index, time.perf_counter() - t0)

@@ -312,6 +312,13 @@ class _CommandBuffer:
     def end_time_s(self) -> float:
         return self.last[0]
 
+    def copy(self) -> _CommandBuffer:
+        twin = _CommandBuffer.__new__(_CommandBuffer)
+        twin.__dict__.update(self.__dict__)
+        twin._starts, twin._ends, twin._coef = (self._starts.copy(), self._ends.copy(),
+                                                self._coef.copy())
+        return twin
+
     def _push(self, starts: FloatArray, ends: FloatArray, coef: FloatArray) -> None:
         m = len(starts)
         if self.n + m > len(self._starts):
@@ -473,6 +480,20 @@ class Plant:
         self._change_pending = False  # a phase change whose follow-up checks are due
         self._halted: str | None = None
         self._functions: dict[tuple[str, int, int], tuple[_Integrators, _PhaseAlgebra]] = {}
+
+    def copy(self) -> Plant:
+        """An independent plant in the same state (time, state, phase, events, command
+        received so far), sharing the built integrators: a run can branch here, as the
+        planner's landing candidates branch at the apex, without integrating the common
+        part again."""
+        twin = Plant.__new__(Plant)
+        twin.__dict__.update(self.__dict__)
+        twin._x = self._x.copy()
+        twin._rest = self._rest.copy()
+        twin._events = list(self._events)
+        twin._apex_state = None if self._apex_state is None else self._apex_state.copy()
+        twin._command = self._command.copy()
+        return twin
 
     # --- what it is now ------------------------------------------------------------
 

@@ -32,12 +32,14 @@ from terrain_jump.simulation.plant import (
     SimulationEvent,
     sample_forces,
 )
+from terrain_jump.simulation.settling import LinearSettling, linear_settling
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
     "GRID_POINTS", "MAX_CHUNK_S", "MAX_REST_WAIT_S", "REST_SPEED_M_PER_S", "REST_WINDOW_S",
-    "UNTIL_MODES", "WINDOW_INTERVALS", "SimulationEvent", "SimulationResult", "simulate",
+    "UNTIL_MODES", "WINDOW_INTERVALS", "RunPrefix", "SimulationEvent", "SimulationResult",
+    "run_prefix", "simulate",
 ]
 
 UNTIL_MODES = ("apex", "rest")
@@ -162,6 +164,9 @@ def simulate(
     until: str = "apex",
     rest_speed_m_per_s: float = REST_SPEED_M_PER_S,
     max_rest_wait_s: float = MAX_REST_WAIT_S,
+    closed_form_settling: bool = True,
+    closed_form_wait_s: float | None = None,
+    prefix: RunPrefix | None = None,
 ) -> SimulationResult:
     """Execute ``command`` open loop from rest on ``params.terrain``.
 
@@ -177,19 +182,36 @@ def simulate(
     ``rest_speed_m_per_s`` for :data:`REST_WINDOW_S` (longer than a period of the
     body-on-spring mode, so a turning point does not count). It gives up (not
     settled, said in the message) ``max_rest_wait_s`` after the command's end.
-    """
+    With ``closed_form_settling`` the motion after the command's end in a foot-fixed
+    phase goes on in closed form (:mod:`terrain_jump.simulation.settling`: the model is
+    linear there) from the first step end at which no event and no current limit can
+    be reached any more, on the same sample grid; ``extra["closed_form_from_s"]`` says
+    from when. Without it, CVODES integrates all the way (the same samples to its
+    tolerance, at several times the cost). ``closed_form_wait_s`` (if given and
+    longer) replaces ``max_rest_wait_s`` once the settling is in closed form: a short
+    screen of a landing can then still reach rest at little cost.
+
+    ``prefix`` (``until="rest"`` only; see :func:`run_prefix`) is a run of the
+    command's first samples, stopped at their end: the run branches from a copy of it
+    instead of integrating that part again (``command`` must begin with its samples;
+    the tolerances and current limit are the prefix's).
+"""
     if not (0.0 < rtol < 1.0 and 0.0 < atol < 1.0):
         raise CommandError(f"tolerances must be in (0, 1), got rtol={rtol}, atol={atol}")
     if until not in UNTIL_MODES:
         raise CommandError(f"until must be one of {', '.join(UNTIL_MODES)}, got {until!r}")
+    if prefix is not None and until != "rest":
+        raise CommandError("a run from a prefix goes to rest: until must be 'rest'")
     if until == "rest":
-        return _simulate_to_rest(params, command, rtol=rtol, atol=atol,
+        return _simulate_to_rest(params, command, prefix=prefix, rtol=rtol, atol=atol,
                                  saturate_current=saturate_current,
                                  settle_time_s=settle_time_s,
                                  min_hop_height_m=min_hop_height_m,
                                  event_time_tol_s=event_time_tol_s, max_events=max_events,
                                  rest_speed_m_per_s=rest_speed_m_per_s,
-                                 max_rest_wait_s=max_rest_wait_s)
+                                 max_rest_wait_s=max_rest_wait_s,
+                                 closed_form_settling=closed_form_settling,
+                                 closed_form_wait_s=closed_form_wait_s)
     plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
                          atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
                          min_hop_height_m=min_hop_height_m)
@@ -239,23 +261,50 @@ def _simulate_to_rest(
     max_events: int,
     rest_speed_m_per_s: float,
     max_rest_wait_s: float,
+    closed_form_settling: bool = True,
+    closed_form_wait_s: float | None = None,
+    prefix: RunPrefix | None = None,
 ) -> SimulationResult:
     """:func:`simulate` with ``until="rest"``: one run through apex, landing and settling."""
-    plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
-                         atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
-                         min_hop_height_m=min_hop_height_m)
+    if prefix is None:
+        plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
+                             atol=atol, event_time_tol_s=event_time_tol_s,
+                             max_events=max_events, min_hop_height_m=min_hop_height_m)
+        steps: list[PlantStep] = []
+    else:
+        plant, steps = prefix.branch(command), list(prefix.steps)
+        saturate_current = plant.saturate_current
     rest = plant.rest_state
     t_give_up = command.end_time_s + max_rest_wait_s
     # Up to the apex exactly as until="apex" does (one long advance), so both modes agree
     # on the jump to the last digit; then on in steps, watching for rest.
-    steps: list[PlantStep] = [plant.advance_to(min(command.end_time_s + settle_time_s,
-                                                   t_give_up),
-                                               stop_on=("apex",), samples=True)]
+    steps.append(plant.advance_to(max(min(command.end_time_s + settle_time_s, t_give_up),
+                                      plant.time_s),
+                                  stop_on=("apex",), samples=True))
     quiet_since: float | None = None  # start of the current run of quiet samples
     rest_time: float | None = None
-    while plant.time_s < t_give_up and plant.halted is None:
-        step = plant.advance_to(min(plant.time_s + _REST_STEP_S, t_give_up), samples=True)
-        steps.append(step)
+    closed: LinearSettling | None = None  # the settling in closed form, once it is certain
+    held_from = _held_from_s(command)
+    closed_steps: list[PlantStep] = []
+    t_now = plant.time_s
+    while t_now < t_give_up and plant.halted is None:
+        if (closed is None and closed_form_settling and t_now >= held_from
+                and plant.phase in model.FOOT_FIXED_PHASES):
+            closed = linear_settling(params, plant.phase, t_now, plant.state,
+                                     float(command.position_m[-1]),
+                                     saturate=saturate_current)
+        t_next = min(t_now + _REST_STEP_S, t_give_up)
+        if closed is None:
+            step = plant.advance_to(t_next, samples=True)
+            steps.append(step)
+        else:
+            if closed_steps == [] and closed_form_wait_s is not None:
+                # no event can come any more and the steps are cheap: wait longer
+                t_give_up = max(t_give_up, command.end_time_s + closed_form_wait_s)
+                t_next = min(t_now + _REST_STEP_S, t_give_up)
+            step = _closed_form_step(closed, plant.phase, t_now, t_next)
+            closed_steps.append(step)
+        t_now = t_next
         speeds = np.max(np.abs(step.states[[1, 3, 5]]), axis=0)
         for t, speed, phase in zip(step.time_s, speeds, step.phase):
             quiet = (speed < rest_speed_m_per_s and phase in model.FOOT_FIXED_PHASES
@@ -264,11 +313,13 @@ def _simulate_to_rest(
                 quiet_since = None
             elif quiet_since is None:
                 quiet_since = float(t)
-        if quiet_since is not None and plant.time_s - quiet_since >= REST_WINDOW_S:
+        if quiet_since is not None and t_now - quiet_since >= REST_WINDOW_S:
             rest_time = quiet_since
             break
 
     run = _Samples.of(params, plant, command, steps, saturate_current=saturate_current)
+    if closed is not None and closed_steps:
+        run = run.extended(command, closed, closed_steps)
     time_arr, states = run.time_s, run.states
     apex_time = plant.apex_time_s
     left_ground = apex_time is not None
@@ -291,8 +342,89 @@ def _simulate_to_rest(
         else:
             message = (f"{jumped}; not at rest {max_rest_wait_s:g} s after the command's "
                        f"end")
-    return run.result(plant, hop_height_m=hop, rod_peak_height_m=rod_peak, message=message,
-                      until="rest", landing_time_s=landing, rest_time_s=rest_time)
+    result = run.result(plant, hop_height_m=hop, rod_peak_height_m=rod_peak, message=message,
+                        until="rest", landing_time_s=landing, rest_time_s=rest_time)
+    if closed is not None:
+        result.extra["closed_form_from_s"] = closed.t0_s
+    return result
+
+
+@dataclass
+class RunPrefix:
+    """A run of a command's first samples from rest, stopped at their end (the command
+    not finished): later runs of commands that begin with these samples branch from it."""
+
+    plant: Plant
+    steps: list[PlantStep]
+    command: HermiteCommand
+
+    def branch(self, command: HermiteCommand) -> Plant:
+        """A copy of the prefix's plant that received the rest of ``command`` (finished)."""
+        mine = self.command
+        n = len(mine.time_s)
+        if (len(command.time_s) <= n
+                or not np.array_equal(command.time_s[:n], mine.time_s)
+                or not np.array_equal(command.position_m[:n], mine.position_m)
+                or not np.array_equal(command.velocity_m_per_s[:n], mine.velocity_m_per_s)):
+            raise CommandError("the command does not begin with the prefix's samples and go "
+                               "on after them")
+        plant = self.plant.copy()
+        plant.append(command.time_s[n:], command.position_m[n:],
+                     command.velocity_m_per_s[n:])
+        plant.finish()
+        return plant
+
+    def first_landing_s(self, command: HermiteCommand, within_s: float) -> float | None:
+        """When the foot first lands after the prefix's end with ``command`` (which begins
+        with the prefix's samples), looking ``within_s`` past the command's end; None
+        without a landing (no samples are kept: a cheap probe)."""
+        plant = self.branch(command)
+        step = plant.advance_to(max(command.end_time_s + within_s, plant.time_s),
+                                stop_on=("landing",))
+        return None if step.stopped_on is None else step.stopped_on.time_s
+
+
+def run_prefix(params: ModelParams, command: HermiteCommand, *, rtol: float = 1e-8,
+               atol: float = 1e-12, saturate_current: bool = True,
+               min_hop_height_m: float = 1e-3, event_time_tol_s: float = 1e-10,
+               max_events: int = 200) -> RunPrefix:
+    """Run ``command``'s samples from rest to their last one and keep the plant there
+    (the command not finished, so a branch may go on with other samples)."""
+    plant = Plant(
+        params, start_position_m=float(command.position_m[0]),
+        start_time_s=command.start_time_s, saturate_current=saturate_current, rtol=rtol,
+        atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
+        min_hop_height_m=min_hop_height_m,
+    )
+    plant.append(command.time_s, command.position_m, command.velocity_m_per_s)
+    step = plant.advance_to(command.end_time_s, samples=True)
+    return RunPrefix(plant, [step], command)
+
+
+def _held_from_s(command: HermiteCommand) -> float:
+    """The time from which the command holds its final position (its samples from there
+    on all at that position with zero velocity, so every piece after it is constant)."""
+    z, v, t = command.position_m, command.velocity_m_per_s, command.time_s
+    k = len(t) - 1
+    while k > 0 and z[k - 1] == z[-1] and v[k - 1] == 0.0 and v[k] == 0.0:
+        k -= 1
+    return float(t[k]) if v[k] == 0.0 else float(t[-1])
+
+
+def _closed_form_step(closed: LinearSettling, phase: str, t_a: float, t_b: float) -> PlantStep:
+    """The samples :meth:`Plant.advance_to` would record from t_a to t_b (chunks of at
+    most MAX_CHUNK_S, GRID_POINTS outputs each), from the closed-form settling."""
+    fractions = np.linspace(0.0, 1.0, GRID_POINTS + 1)[1:]
+    times = []
+    t = t_a
+    while t < t_b:
+        t_end = min(t + MAX_CHUNK_S, t_b)
+        grid = t + (t_end - t) * fractions
+        grid[-1] = t_end
+        times.append(grid)
+        t = t_end
+    time_s = np.concatenate(times) if times else np.zeros(0)
+    return PlantStep(time_s, closed.states(time_s), [phase] * len(time_s), [], None)
 
 
 def _start_plant(
@@ -344,6 +476,18 @@ class _Samples:
         forces = sample_forces(params, states, phases, (z_d, zdot_d, zddot_d),
                                saturate_current=saturate_current)
         return cls(time_s, states, phases, z_d, zdot_d, forces, rest)
+
+    def extended(self, command: HermiteCommand, closed: LinearSettling,
+                 steps: list[PlantStep]) -> _Samples:
+        """These samples followed by the closed-form settling's (forces affine there)."""
+        time_s = np.concatenate([s.time_s for s in steps])
+        states = np.hstack([s.states for s in steps])
+        z_d, zdot_d, _ = command.evaluate(time_s)
+        return _Samples(
+            np.concatenate([self.time_s, time_s]), np.hstack([self.states, states]),
+            self.phases + [ph for s in steps for ph in s.phase],
+            np.concatenate([self.z_d, z_d]), np.concatenate([self.zdot_d, zdot_d]),
+            np.hstack([self.forces, closed.forces(states)]), self.rest)
 
     def result(self, plant: Plant, **figures: Any) -> SimulationResult:
         """The SimulationResult of these samples; ``figures`` = the run's own summary."""

@@ -1,0 +1,125 @@
+"""The settling after the last contact change, in closed form.
+
+Once the command holds its final value and the foot stands still (rigid stance, or
+held by the grains at the depth the landing left it), the model is linear and time
+invariant in the moving states (z_m, zdot_m, z_r, zdot_r, e_int): eqs 1, 2, 4-6 are
+affine in them, the foot's z_f is a constant, and without an active current limit
+nothing else enters. The rest of the motion is then x(t) = x_eq + V exp(L (t - t0))
+V^-1 (x(t0) - x_eq) (L, V the eigenvalues and eigenvectors of the system matrix),
+the exact solution of the same equations CVODES integrates.
+
+It is valid only while no event fires and (with the current limit) the drive does
+not saturate: :func:`linear_settling` returns it only when, for every guard of the
+phase and for |F_m|, the largest value the remaining motion can reach, bounded by the
+sum of the modes' present amplitudes (each decays: Re L < 0), stays on the safe side.
+That bound is rigorous for all later times, so a run can go on in closed form, on the
+same sample grid, and reach the same rest time and settled state as the integration
+would, in a fraction of the time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from terrain_jump import model
+from terrain_jump.params import ModelParams
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["LinearSettling", "linear_settling"]
+
+# The moving states of a foot-fixed phase (z_f and zdot_f are constants there).
+MOVING = (0, 1, 2, 3, 6)
+# Modal decompositions worse conditioned than this are not trusted (a defective matrix).
+_MAX_CONDITION = 1e8
+
+
+@dataclass(frozen=True)
+class LinearSettling:
+    """The closed-form motion from (t0, x0) on, in one foot-fixed phase."""
+
+    t0_s: float
+    x0: FloatArray  # the full state at t0
+    equilibrium: FloatArray  # the full static equilibrium under the held command
+    eigenvalues: NDArray[np.complex128]
+    modes: NDArray[np.complex128]  # columns: eigenvectors scaled by their amplitudes
+    force0: FloatArray  # F_m, F_s, ground force at x0
+    force_jacobian: FloatArray  # their derivatives by the state (affine here)
+
+    def states(self, time_s: FloatArray) -> FloatArray:
+        """The full states (rows as model.STATE_NAMES) at ``time_s`` (>= t0)."""
+        tau = np.asarray(time_s, dtype=float) - self.t0_s
+        growth = np.exp(np.outer(self.eigenvalues, tau))  # modes x samples
+        out = np.repeat(self.x0[:, None], len(tau), axis=1)
+        out[list(MOVING), :] = self.equilibrium[list(MOVING), None] + np.real(
+            self.modes @ growth)
+        return out
+
+    def forces(self, states: FloatArray) -> FloatArray:
+        """F_m, F_s and the ground force (rows) at closed-form ``states`` (affine in the
+        state with the command held and no current limit active)."""
+        return self.force0[:, None] + self.force_jacobian @ (states - self.x0[:, None])
+
+
+@lru_cache(maxsize=32)
+def _linear_parts(params: ModelParams, phase: str, saturate: bool) -> ca.Function:
+    """(x, z_d) -> (xdot, d xdot/dx, guards, d guards/dx, F_m, dF_m/dx) with the command
+    held at z_d (zdot_d = zddot_d = 0)."""
+    from terrain_jump.simulation.plant import _guards  # the plant's own guard expressions
+
+    x = ca.SX.sym("x", model.N_STATES)
+    z_d = ca.SX.sym("z_d")
+    # Without the limit: the bound below proves it inactive when the run applies it.
+    xdot, forces = model.phase_dynamics(params, phase, x, z_d, 0.0, 0.0, saturate=False)
+    xdot_v = ca.vertcat(*xdot)
+    guards = ca.vertcat(*_guards(params, phase, x, ca.SX(0.0)))
+    force_v = ca.vertcat(forces.motor, forces.spring, forces.ground)
+    return ca.Function(
+        f"settling_{phase}_{int(saturate)}", [x, z_d],
+        [xdot_v, ca.jacobian(xdot_v, x), guards, ca.jacobian(guards, x), force_v,
+         ca.jacobian(force_v, x)])
+
+
+def linear_settling(params: ModelParams, phase: str, t0_s: float, x0: FloatArray,
+                    z_d_m: float, *, saturate: bool) -> LinearSettling | None:
+    """The closed-form motion from state ``x0`` at ``t0_s`` in the foot-fixed ``phase``
+    with the command held at ``z_d_m``, or None when it is not certain to hold for all
+    later times: a guard could reach 0 (an event fires below minus a small tolerance;
+    this asks for more) or, when
+    ``saturate``, the current limit could be reached, or the system is not stable."""
+    if phase not in model.FOOT_FIXED_PHASES:
+        return None
+    x0 = np.asarray(x0, dtype=float)
+    parts = _linear_parts(params, phase, saturate)
+    xdot, jac, g, g_jac, f_m, f_jac = (np.array(v, dtype=float) for v in parts(x0, z_d_m))
+    idx = list(MOVING)
+    a = jac[np.ix_(idx, idx)]
+    b = xdot.ravel()[idx] - a @ x0[idx]  # affine: xdot = A x + b (z_f enters b)
+    eigenvalues, vectors = np.linalg.eig(a)
+    if not np.all(eigenvalues.real < 0.0) or np.linalg.cond(vectors) > _MAX_CONDITION:
+        return None
+    eq_moving = np.linalg.solve(a, -b)
+    deviation = x0[idx] - eq_moving
+    amplitudes = np.linalg.solve(vectors, deviation.astype(complex))
+    modes = vectors * amplitudes[None, :]
+    equilibrium = x0.copy()
+    equilibrium[idx] = eq_moving
+
+    def bound(w: FloatArray) -> float:  # largest future |w . (x - x_eq)|
+        return float(np.sum(np.abs(w[idx] @ modes)))
+
+    g_eq = g.ravel() + g_jac @ (equilibrium - x0)
+    for k in range(len(g_eq)):
+        if g_eq[k] - bound(g_jac[k]) <= 0.0:
+            return None
+    if saturate:
+        f_eq = float(f_m.ravel()[0] + f_jac[0] @ (equilibrium - x0))
+        if abs(f_eq) + bound(f_jac[0]) >= params.drive.peak_force_n:
+            return None
+    return LinearSettling(float(t0_s), x0, equilibrium, eigenvalues, modes, f_m.ravel(),
+                          f_jac)
