@@ -305,14 +305,7 @@ def _simulate_to_rest(
             step = _closed_form_step(closed, plant.phase, t_now, t_next)
             closed_steps.append(step)
         t_now = t_next
-        speeds = np.max(np.abs(step.states[[1, 3, 5]]), axis=0)
-        for t, speed, phase in zip(step.time_s, speeds, step.phase):
-            quiet = (speed < rest_speed_m_per_s and phase in model.FOOT_FIXED_PHASES
-                     and t >= command.end_time_s)
-            if not quiet:
-                quiet_since = None
-            elif quiet_since is None:
-                quiet_since = float(t)
+        quiet_since = _quiet_since(step, quiet_since, rest_speed_m_per_s, command.end_time_s)
         if quiet_since is not None and t_now - quiet_since >= REST_WINDOW_S:
             rest_time = quiet_since
             break
@@ -399,6 +392,24 @@ def run_prefix(params: ModelParams, command: HermiteCommand, *, rtol: float = 1e
     plant.append(command.time_s, command.position_m, command.velocity_m_per_s)
     step = plant.advance_to(command.end_time_s, samples=True)
     return RunPrefix(plant, [step], command)
+
+
+def _quiet_since(step: PlantStep, since: float | None, speed_m_per_s: float,
+                 end_s: float) -> float | None:
+    """The start of the run of quiet samples (every body slower than ``speed_m_per_s``,
+    the foot on the ground, the command ended) that goes on at the step's end, given
+    ``since``, the start of the run going on at its beginning (None: none)."""
+    if len(step.time_s) == 0:
+        return since
+    fixed = (np.full(len(step.phase), step.phase[0] in model.FOOT_FIXED_PHASES)
+             if len(set(step.phase)) == 1  # the usual case, without a loop in Python
+             else np.array([ph in model.FOOT_FIXED_PHASES for ph in step.phase]))
+    quiet = ((np.max(np.abs(step.states[[1, 3, 5]]), axis=0) < speed_m_per_s) & fixed
+             & (step.time_s >= end_s))
+    if quiet.all():
+        return float(step.time_s[0]) if since is None else since
+    last_loud = len(quiet) - 1 - int(np.argmax(~quiet[::-1]))
+    return None if last_loud == len(quiet) - 1 else float(step.time_s[last_loud + 1])
 
 
 def _held_from_s(command: HermiteCommand) -> float:
