@@ -53,6 +53,7 @@ from terrain_jump.planning.request import (
 )
 from terrain_jump.simulation.simulator import (
     MAX_REST_WAIT_S,
+    RunPrefix,
     SimulationResult,
     run_prefix,
     simulate,
@@ -269,6 +270,8 @@ class Verification:
     # The simulated events up to the jump's apex, and those the phase schedule makes.
     events: tuple[str, ...] = ()
     expected_events: tuple[str, ...] = ()
+    # The run up to the command's end, for the landing's runs to branch from.
+    prefix: RunPrefix | None = field(default=None, repr=False, compare=False)
 
     @property
     def events_match(self) -> bool:
@@ -334,8 +337,11 @@ def verify_solution(step: VerifyInput) -> Verification:
     t0 = time.perf_counter()
     command = HermiteCommand.from_samples(solution.time_s, solution.command[0],
                                           solution.command[1])
-    simulation = simulate(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
-                          saturate_current=False)
+    # Run to the command's end (the NLP's apex) once and kept: the landing candidates
+    # branch from there, then this run goes on with the command held.
+    prefix = run_prefix(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
+                        saturate_current=False)
+    simulation = simulate(params, command, prefix=prefix)
     during = simulation.time_s <= solution.time_s[-1]
     force = float(np.max(np.abs(simulation.motor_force_n[during])))
     stroke = float(np.max(np.abs(simulation.state("z_m") - simulation.state("z_r"))[during]))
@@ -348,6 +354,7 @@ def verify_solution(step: VerifyInput) -> Verification:
         time_s=time.perf_counter() - t0,
         events=events_to_apex(simulation),
         expected_events=expected_events(params.terrain.phase_schedule),
+        prefix=prefix,
     )
 
 
@@ -402,6 +409,8 @@ class LandingInput:
 
     params: ModelParams
     solution: nlp.NLPSolution
+    # The solution's command run from rest to its end (the verification's); None: run here.
+    prefix: RunPrefix | None = None
 
 
 @dataclass(frozen=True)
@@ -517,7 +526,7 @@ def plan_landing(step: LandingInput) -> Landing:
     touchdowns: dict[float, float | None] = {}
     # Every candidate's command begins with the solution's: its run up to the apex is
     # integrated once and each candidate branches from it.
-    prefix = run_prefix(params, HermiteCommand.from_samples(
+    prefix = step.prefix or run_prefix(params, HermiteCommand.from_samples(
         solution.time_s, solution.command[0], solution.command[1]), rtol=VERIFY_RTOL,
         atol=VERIFY_ATOL, saturate_current=False)
     best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList],
@@ -778,7 +787,7 @@ def plan_jump(
                                                    target_apex_height_m))
         tally.timings[f"verify_{tally.corrections}"] = verification.time_s
         if verification.passed:
-            landing = plan_landing(LandingInput(params, solved.solution))
+            landing = plan_landing(LandingInput(params, solved.solution, verification.prefix))
             tally.timings[f"landing_{tally.corrections}"] = landing.time_taken_s
             if landing.passed:
                 break

@@ -191,17 +191,16 @@ def simulate(
     longer) replaces ``max_rest_wait_s`` once the settling is in closed form: a short
     screen of a landing can then still reach rest at little cost.
 
-    ``prefix`` (``until="rest"`` only; see :func:`run_prefix`) is a run of the
-    command's first samples, stopped at their end: the run branches from a copy of it
-    instead of integrating that part again (``command`` must begin with its samples;
-    the tolerances and current limit are the prefix's).
-"""
+    ``prefix`` (see :func:`run_prefix`) is a run of the command's first samples, stopped
+    at their end: the run branches from a copy of it instead of integrating that part
+    again (``command`` must begin with its samples, or be them; the tolerances and the
+    current limit are the prefix's). An apex inside the prefix ends an
+    ``until="apex"`` run ``post_apex_s`` after it, or at the prefix's end if later.
+    """
     if not (0.0 < rtol < 1.0 and 0.0 < atol < 1.0):
         raise CommandError(f"tolerances must be in (0, 1), got rtol={rtol}, atol={atol}")
     if until not in UNTIL_MODES:
         raise CommandError(f"until must be one of {', '.join(UNTIL_MODES)}, got {until!r}")
-    if prefix is not None and until != "rest":
-        raise CommandError("a run from a prefix goes to rest: until must be 'rest'")
     if until == "rest":
         return _simulate_to_rest(params, command, prefix=prefix, rtol=rtol, atol=atol,
                                  saturate_current=saturate_current,
@@ -212,17 +211,23 @@ def simulate(
                                  max_rest_wait_s=max_rest_wait_s,
                                  closed_form_settling=closed_form_settling,
                                  closed_form_wait_s=closed_form_wait_s)
-    plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
-                         atol=atol, event_time_tol_s=event_time_tol_s, max_events=max_events,
-                         min_hop_height_m=min_hop_height_m)
-    t_stop = command.end_time_s + settle_time_s
+    if prefix is None:
+        plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
+                             atol=atol, event_time_tol_s=event_time_tol_s,
+                             max_events=max_events, min_hop_height_m=min_hop_height_m)
+        steps: list[PlantStep] = []
+    else:
+        plant, steps = prefix.branch(command), list(prefix.steps)
+        saturate_current = plant.saturate_current
+    t_stop = max(command.end_time_s + settle_time_s, plant.time_s)
     rest = plant.rest_state
 
-    steps: list[PlantStep] = [plant.advance_to(t_stop, stop_on=("apex",), samples=True)]
+    if plant.apex_time_s is None:
+        steps.append(plant.advance_to(t_stop, stop_on=("apex",), samples=True))
     ended_at_landing = False
     apex_time = plant.apex_time_s
     if apex_time is not None and post_apex_s > 0.0:
-        steps.append(plant.advance_to(min(apex_time + post_apex_s, t_stop),
+        steps.append(plant.advance_to(max(min(apex_time + post_apex_s, t_stop), plant.time_s),
                                       stop_on=("landing",), samples=True))
         ended_at_landing = steps[-1].stopped_on is not None
 
@@ -352,18 +357,19 @@ class RunPrefix:
     command: HermiteCommand
 
     def branch(self, command: HermiteCommand) -> Plant:
-        """A copy of the prefix's plant that received the rest of ``command`` (finished)."""
+        """A copy of the prefix's plant that received the rest of ``command`` (finished;
+        ``command`` may be the prefix's samples alone: then held after them)."""
         mine = self.command
         n = len(mine.time_s)
-        if (len(command.time_s) <= n
+        if (len(command.time_s) < n
                 or not np.array_equal(command.time_s[:n], mine.time_s)
                 or not np.array_equal(command.position_m[:n], mine.position_m)
                 or not np.array_equal(command.velocity_m_per_s[:n], mine.velocity_m_per_s)):
-            raise CommandError("the command does not begin with the prefix's samples and go "
-                               "on after them")
+            raise CommandError("the command does not begin with the prefix's samples")
         plant = self.plant.copy()
-        plant.append(command.time_s[n:], command.position_m[n:],
-                     command.velocity_m_per_s[n:])
+        if len(command.time_s) > n:
+            plant.append(command.time_s[n:], command.position_m[n:],
+                         command.velocity_m_per_s[n:])
         plant.finish()
         return plant
 
