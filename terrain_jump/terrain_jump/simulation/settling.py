@@ -54,16 +54,21 @@ class LinearSettling:
     def states(self, time_s: FloatArray) -> FloatArray:
         """The full states (rows as model.STATE_NAMES) at ``time_s`` (>= t0)."""
         tau = np.asarray(time_s, dtype=float) - self.t0_s
-        growth = np.exp(np.outer(self.eigenvalues, tau))  # modes x samples
+        exponent = np.outer(self.eigenvalues, tau)  # modes x samples
+        # A fast mode long gone would underflow to subnormals (slow); e^-200 is 0 here.
+        exponent.real = np.maximum(exponent.real, -200.0)
+        growth = np.exp(exponent)
         out = np.repeat(self.x0[:, None], len(tau), axis=1)
+        # einsum, not @: a 5 x 5 complex product by BLAS costs ten times more (threads)
         out[list(MOVING), :] = self.equilibrium[list(MOVING), None] + np.real(
-            self.modes @ growth)
+            np.einsum("ij,jk->ik", self.modes, growth))
         return out
 
     def forces(self, states: FloatArray) -> FloatArray:
         """F_m, F_s and the ground force (rows) at closed-form ``states`` (affine in the
         state with the command held and no current limit active)."""
-        return self.force0[:, None] + self.force_jacobian @ (states - self.x0[:, None])
+        return self.force0[:, None] + np.einsum("ij,jk->ik", self.force_jacobian,
+                                                 states - self.x0[:, None])
 
 
 @lru_cache(maxsize=32)

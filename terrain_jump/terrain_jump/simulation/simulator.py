@@ -49,6 +49,7 @@ REST_SPEED_M_PER_S = 1e-3
 REST_WINDOW_S = 0.15
 MAX_REST_WAIT_S = 10.0  # [s] after the command's end, then the run gives up
 _REST_STEP_S = 0.05  # advance in steps of this while waiting for rest
+_CLOSED_BLOCK_STEPS = 20  # closed-form steps evaluated at once (1 s)
 
 
 @dataclass
@@ -290,34 +291,34 @@ def _simulate_to_rest(
     rest_time: float | None = None
     closed: LinearSettling | None = None  # the settling in closed form, once it is certain
     held_from = _held_from_s(command)
-    closed_steps: list[PlantStep] = []
+    closed_step: PlantStep | None = None
     t_now = plant.time_s
     while t_now < t_give_up and plant.halted is None:
-        if (closed is None and closed_form_settling and t_now >= held_from
+        if (closed_form_settling and t_now >= held_from
                 and plant.phase in model.FOOT_FIXED_PHASES):
             closed = linear_settling(params, plant.phase, t_now, plant.state,
                                      float(command.position_m[-1]),
                                      saturate=saturate_current)
+            if closed is not None:
+                break
         t_next = min(t_now + _REST_STEP_S, t_give_up)
-        if closed is None:
-            step = plant.advance_to(t_next, samples=True)
-            steps.append(step)
-        else:
-            if closed_steps == [] and closed_form_wait_s is not None:
-                # no event can come any more and the steps are cheap: wait longer
-                t_give_up = max(t_give_up, command.end_time_s + closed_form_wait_s)
-                t_next = min(t_now + _REST_STEP_S, t_give_up)
-            step = _closed_form_step(closed, plant.phase, t_now, t_next)
-            closed_steps.append(step)
+        step = plant.advance_to(t_next, samples=True)
+        steps.append(step)
         t_now = t_next
         quiet_since = _quiet_since(step, quiet_since, rest_speed_m_per_s, command.end_time_s)
         if quiet_since is not None and t_now - quiet_since >= REST_WINDOW_S:
             rest_time = quiet_since
             break
+    if closed is not None:
+        if closed_form_wait_s is not None:  # no event can come any more, steps are cheap
+            t_give_up = max(t_give_up, command.end_time_s + closed_form_wait_s)
+        closed_step, rest_time = _settle_in_closed_form(
+            closed, plant.phase, t_now, t_give_up, quiet_since, rest_speed_m_per_s,
+            command.end_time_s)
 
     run = _Samples.of(params, plant, command, steps, saturate_current=saturate_current)
-    if closed is not None and closed_steps:
-        run = run.extended(command, closed, closed_steps)
+    if closed is not None and closed_step is not None:
+        run = run.extended(command, closed, [closed_step])
     time_arr, states = run.time_s, run.states
     apex_time = plant.apex_time_s
     left_ground = apex_time is not None
@@ -428,9 +429,9 @@ def _held_from_s(command: HermiteCommand) -> float:
     return float(t[k]) if v[k] == 0.0 else float(t[-1])
 
 
-def _closed_form_step(closed: LinearSettling, phase: str, t_a: float, t_b: float) -> PlantStep:
-    """The samples :meth:`Plant.advance_to` would record from t_a to t_b (chunks of at
-    most MAX_CHUNK_S, GRID_POINTS outputs each), from the closed-form settling."""
+def _step_grid(t_a: float, t_b: float) -> FloatArray:
+    """The sample times :meth:`Plant.advance_to` records from t_a to t_b (chunks of at
+    most MAX_CHUNK_S, GRID_POINTS outputs each, a chunk's end exactly)."""
     fractions = np.linspace(0.0, 1.0, GRID_POINTS + 1)[1:]
     times = []
     t = t_a
@@ -440,8 +441,55 @@ def _closed_form_step(closed: LinearSettling, phase: str, t_a: float, t_b: float
         grid[-1] = t_end
         times.append(grid)
         t = t_end
-    time_s = np.concatenate(times) if times else np.zeros(0)
-    return PlantStep(time_s, closed.states(time_s), [phase] * len(time_s), [], None)
+    return np.concatenate(times) if times else np.zeros(0)
+
+
+def _settle_in_closed_form(
+    closed: LinearSettling, phase: str, t_now: float, t_give_up: float,
+    since: float | None, speed_m_per_s: float, end_s: float,
+) -> tuple[PlantStep | None, float | None]:
+    """The closed-form samples from t_now on, in steps of _REST_STEP_S on the plant's
+    grid, up to the first step end at which the run of quiet samples has lasted
+    REST_WINDOW_S (the integrated loop's test, step for step; its start is the rest
+    time) or to ``t_give_up``: (the samples as one step, the rest time or None).
+    Evaluated _CLOSED_BLOCK_STEPS steps at a time."""
+    chunks: list[tuple[FloatArray, FloatArray]] = []
+    while t_now < t_give_up:
+        ends: list[float] = []
+        grids: list[FloatArray] = []
+        t = t_now
+        while len(ends) < _CLOSED_BLOCK_STEPS and t < t_give_up:
+            t_next = min(t + _REST_STEP_S, t_give_up)
+            grids.append(_step_grid(t, t_next))
+            ends.append(t_next)
+            t = t_next
+        time_s = np.concatenate(grids)
+        states = closed.states(time_s)
+        quiet = ((np.max(np.abs(states[[1, 3, 5]]), axis=0) < speed_m_per_s)
+                 & (time_s >= end_s))
+        index = np.arange(len(time_s))
+        last_loud = np.maximum.accumulate(np.where(quiet, -1, index))
+        first_of_run = since if since is not None else float(time_s[0])
+        step_last = np.cumsum([len(g) for g in grids]) - 1
+        for k, e in enumerate(step_last):
+            if not quiet[e]:
+                continue
+            start = first_of_run if last_loud[e] < 0 else float(time_s[last_loud[e] + 1])
+            if ends[k] - start >= REST_WINDOW_S:
+                chunks.append((time_s[: e + 1], states[:, : e + 1]))
+                return _closed_step(phase, chunks), start
+        e = len(time_s) - 1
+        since = (None if not quiet[e] else
+                 first_of_run if last_loud[e] < 0 else float(time_s[last_loud[e] + 1]))
+        chunks.append((time_s, states))
+        t_now = ends[-1]
+    return (_closed_step(phase, chunks) if chunks else None), None
+
+
+def _closed_step(phase: str, chunks: list[tuple[FloatArray, FloatArray]]) -> PlantStep:
+    time_s = np.concatenate([c[0] for c in chunks])
+    return PlantStep(time_s, np.hstack([c[1] for c in chunks]), [phase] * len(time_s), [],
+                     None)
 
 
 def _start_plant(
