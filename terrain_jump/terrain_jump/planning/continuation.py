@@ -91,6 +91,7 @@ def plan_from_neighbour(
             guess=(s.primal, s.lam_x, s.lam_g),
             guess_id=neighbour.plan.id if neighbour.plan is not None else "",
             time_limit_s=time_limit_s, target_offset_m=neighbour.target_offset_m,
+            landing_candidate=neighbour.landing_candidate,
         )
         if outcome.success:
             return outcome
@@ -175,7 +176,7 @@ def sweep(
         solution = best.solution if best.success else None
         if solution is not None and cache is not None:
             cache.store(target, (solution.primal, solution.lam_x, solution.lam_g),
-                        solution.objective, best.target_offset_m)
+                        solution.objective, best.target_offset_m, best.landing_candidate)
         if progress is not None and compare_cold:
             verdict = "other family" if entry.other_family else "same family"
             progress(f"[cold] {params.terrain.name} {target * 1e3:6.1f} mm: "
@@ -191,6 +192,7 @@ class Step:
     guess: Guess
     target_offset_m: float
     source: str
+    landing_candidate: int = -1  # the landing candidate its plan took (-1: unknown)
 
 
 @dataclass
@@ -229,7 +231,8 @@ def grid_index(target_m: float, top_m: float | None = None) -> int:
 def _step_from(outcome: PlanOutcome, target_m: float, source: str) -> Step:
     s = outcome.solution
     assert s is not None
-    return Step(target_m, (s.primal, s.lam_x, s.lam_g), outcome.target_offset_m, source)
+    return Step(target_m, (s.primal, s.lam_x, s.lam_g), outcome.target_offset_m, source,
+                outcome.landing_candidate)
 
 
 def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> Step | None:
@@ -239,7 +242,7 @@ def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> 
     if hit is None or abs(hit.target_m - target_m) > 1e-7:
         return None
     return Step(hit.target_m, hit.guess, hit.target_offset_m,
-                f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm")
+                f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm", hit.landing_candidate)
 
 
 def solve_step(
@@ -264,6 +267,7 @@ def solve_step(
             guess_id="" if start is None else start.source,
             time_limit_s=time_limit_s, max_iter=max_iter, verify=verify,
             target_offset_m=0.0 if start is None else start.target_offset_m,
+            landing_candidate=-1 if start is None else start.landing_candidate,
         )
         spent = sum(f.iterations for f in failures)
         if outcome.success:

@@ -67,6 +67,9 @@ class PlanOutcome:
     corrections: int = 0
     target_offset_m: float = 0.0  # NLP target minus the requested one (collocation error)
     timings: dict[str, float] = field(default_factory=dict)
+    # The landing candidate the plan took (planner.LANDING_CANDIDATES; -1: none), for a
+    # neighbouring request to try first.
+    landing_candidate: int = -1
 
     @property
     def success(self) -> bool:

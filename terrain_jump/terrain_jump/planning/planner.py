@@ -139,6 +139,7 @@ class Neighbour:
     guess: Guess
     source: str = ""  # recorded as the plan's warm_start_from ("cache:rigid:50.0mm", a plan id)
     target_offset_m: float = 0.0  # its NLP target minus its requested one (collocation error)
+    landing_candidate: int = -1  # the landing candidate its plan took (-1: unknown)
 
 
 @dataclass(frozen=True)
@@ -411,6 +412,8 @@ class LandingInput:
     solution: nlp.NLPSolution
     # The solution's command run from rest to its end (the verification's); None: run here.
     prefix: RunPrefix | None = None
+    # A candidate to screen first (a neighbouring target's choice; -1: the table's order).
+    first_candidate: int = -1
 
 
 @dataclass(frozen=True)
@@ -506,13 +509,26 @@ def _landing_figures(params: ModelParams, sim: SimulationResult, apex_s: float
             limits.min_rod_foot_distance_m / max(float(np.min(rod_foot)), 1e-12))
 
 
+def _candidate_order(first: int) -> list[int]:
+    """Indices into LANDING_CANDIDATES in screening order: ``first`` (if one of them)
+    then the others in the table's order."""
+    order = list(range(len(LANDING_CANDIDATES)))
+    if 0 <= first < len(order):
+        order.remove(first)
+        order.insert(0, first)
+    return order
+
+
 def plan_landing(step: LandingInput) -> Landing:
     """Choose the command after the apex: each candidate of LANDING_CANDIDATES is
     simulated (without the current limit, so a force beyond it shows) through its
     landing; the first that lands once (no bounce) within the force, stroke and rod-foot
     limits is taken, else the one within the limits with the fewest touchdowns and the
-    lowest peak force. Every run branches at the apex from one run of the solution's
-    command (:func:`~terrain_jump.simulation.simulator.run_prefix`). A screen gives up
+    lowest peak force. ``first_candidate`` (a neighbouring target's choice, which
+    usually suits this one too) is screened first, saving the screens of those before
+    it in the table when it lands once within the limits. Every run branches at the
+    apex from one run of the solution's command
+    (:func:`~terrain_jump.simulation.simulator.run_prefix`). A screen gives up
     LANDING_SCREEN_S after its command's end unless its settling is in closed form by
     then (no event and no limit can come any more, so it goes on to rest cheaply); a
     choice whose screen gave up is run to rest. Candidates whose command after the apex
@@ -531,7 +547,8 @@ def plan_landing(step: LandingInput) -> Landing:
         atol=VERIFY_ATOL, saturate_current=False)
     best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList],
                 SimulationResult] | None = None
-    for index, candidate in enumerate(LANDING_CANDIDATES):
+    for index in _candidate_order(step.first_candidate):
+        candidate = LANDING_CANDIDATES[index]
         pre = candidate[0]
         if pre not in touchdowns:  # touchdown with this extension held
             probe = _landing_samples(t_pre, None, candidate, brake)
@@ -737,6 +754,7 @@ def plan_jump(
     reachable: tuple[float, float] | None = None,
     target_offset_m: float = 0.0,
     should_stop: Callable[[], bool] | None = None,
+    landing_candidate: int = -1,
 ) -> PlanOutcome:
     """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
 
@@ -747,7 +765,9 @@ def plan_jump(
     ``reachable`` = (lowest, highest) hop heights of this terrain: a target outside
     is refused (OUT_OF_RANGE) before any solve. ``time_limit_s`` caps the wall-clock
     time of IPOPT (all solves). ``should_stop`` is asked at every IPOPT iteration: True
-    ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down). Raises
+    ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down).
+    ``landing_candidate`` (a neighbour's :attr:`PlanOutcome.landing_candidate`) is the
+    landing candidate screened first. Raises
     :class:`~terrain_jump.planning.request.RequestError` for a malformed argument.
     """
     start = time.perf_counter()
@@ -787,7 +807,8 @@ def plan_jump(
                                                    target_apex_height_m))
         tally.timings[f"verify_{tally.corrections}"] = verification.time_s
         if verification.passed:
-            landing = plan_landing(LandingInput(params, solved.solution, verification.prefix))
+            landing = plan_landing(LandingInput(params, solved.solution, verification.prefix,
+                                                landing_candidate))
             tally.timings[f"landing_{tally.corrections}"] = landing.time_taken_s
             if landing.passed:
                 break
@@ -821,9 +842,11 @@ def plan_jump(
         solve_time_s=tally.solve_time_s, iterations=tally.iterations,
         warm_start_from=begin.source if begin.warm else "",
     ))
-    return tally.outcome(PlanStatus.PLANNED, _planned(what, plan, tally, begin.warm), solved,
-                         verification, plan=plan,
-                         target_offset_m=aim.nlp_target_m - target_apex_height_m)
+    outcome = tally.outcome(PlanStatus.PLANNED, _planned(what, plan, tally, begin.warm), solved,
+                            verification, plan=plan,
+                            target_offset_m=aim.nlp_target_m - target_apex_height_m)
+    outcome.landing_candidate = -1 if landing is None else landing.candidate
+    return outcome
 
 
 def _missed(params: ModelParams, what: str, verification: Verification, corrections: int) -> str:

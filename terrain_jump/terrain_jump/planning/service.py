@@ -334,6 +334,7 @@ class PlanningService:
                         guess=None if hit is None else hit.guess,
                         target_offset_m=0.0 if hit is None else hit.target_offset_m,
                         should_stop=should_stop,
+                        landing_candidate=-1 if hit is None else hit.landing_candidate,
                     )
                 _store(cache, target, outcome)
                 if outcome.success and outcome.plan is not None:
@@ -353,7 +354,7 @@ def _cached_neighbour(
     if hit is None:
         return None
     return Neighbour(hit.guess, f"cache:{job.terrain}:{hit.target_m * 1e3:.1f}mm",
-                     hit.target_offset_m), hit.target_m
+                     hit.target_offset_m, hit.landing_candidate), hit.target_m
 
 
 def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None, *,
@@ -366,6 +367,7 @@ def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None,
         time_limit_s=job.time_limit_s, max_iter=max_iter,
         target_offset_m=0.0 if neighbour is None else neighbour.target_offset_m,
         should_stop=should_stop,
+        landing_candidate=-1 if neighbour is None else neighbour.landing_candidate,
     )
 
 
@@ -392,4 +394,5 @@ def _store(cache: SolutionCache, target_m: float, outcome: PlanOutcome) -> None:
     """Keep a planned outcome's solution (and its NLP-target offset) for warm starts."""
     if outcome.success and outcome.solution is not None:
         s = outcome.solution
-        cache.store(target_m, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.target_offset_m)
+        cache.store(target_m, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.target_offset_m,
+                    outcome.landing_candidate)

@@ -51,12 +51,30 @@ Guess = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 class CachedSolution:
-    """A stored solution: its target, the IPOPT point and the NLP target offset."""
+    """A stored solution: its target, the IPOPT point, the NLP target offset and the
+    landing candidate its plan took (-1: not recorded)."""
 
-    def __init__(self, target_m: float, guess: Guess, target_offset_m: float):
+    def __init__(self, target_m: float, guess: Guess, target_offset_m: float,
+                 landing_candidate: int = -1):
         self.target_m = target_m
         self.guess = guess
         self.target_offset_m = target_offset_m
+        self.landing_candidate = landing_candidate
+
+
+def _landing_candidate(data: object) -> int:
+    """An entry's landing candidate, -1 when absent (older entries) or not a small
+    integer: a hint, so a bad one is dropped, not the entry."""
+    try:
+        if "landing_candidate" not in data:  # type: ignore[operator]
+            return -1
+        value = np.asarray(data["landing_candidate"])  # type: ignore[index]
+        if value.size != 1 or not np.issubdtype(value.dtype, np.integer):
+            return -1
+        index = int(value)
+    except _READ_ERRORS:
+        return -1
+    return index if 0 <= index < 1000 else -1
 
 
 def default_cache_dir() -> Path:
@@ -132,8 +150,9 @@ class SolutionCache:
             where = f"ignored (cannot move it aside: {exc.strerror})"
         warnings.warn(f"bad cache entry {path}: {reason}; {where}", CacheWarning, stacklevel=3)
 
-    def _load_entry(self, path: Path) -> tuple[Guess, float, float] | None:
-        """(guess, objective, target offset) of a valid entry; a bad one is moved aside."""
+    def _load_entry(self, path: Path) -> tuple[Guess, float, float, int] | None:
+        """(guess, objective, target offset, landing candidate) of a valid entry; a bad one
+        is moved aside."""
         try:
             # Our own handle: np.load leaks its file when the archive is bad.
             with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
@@ -143,7 +162,7 @@ class SolutionCache:
                              np.asarray(data["lam_x"], dtype=float).copy(),
                              np.asarray(data["lam_g"], dtype=float).copy())
                     offset = float(data["target_offset"]) if "target_offset" in data else 0.0
-                    return guess, float(data["objective"]), offset
+                    return guess, float(data["objective"]), offset, _landing_candidate(data)
         except FileNotFoundError:
             return None  # removed by another process since the index was read
         except _READ_ERRORS as exc:
@@ -186,9 +205,11 @@ class SolutionCache:
         return self.directory / f"target_{target_m:.5f}.npz"
 
     def store(
-        self, target_m: float, guess: Guess, objective: float, target_offset_m: float = 0.0
+        self, target_m: float, guess: Guess, objective: float, target_offset_m: float = 0.0,
+        landing_candidate: int = -1,
     ) -> None:
-        """Keep a solution (replacing one for the same target only if it is better)."""
+        """Keep a solution (replacing one for the same target only if it is better), with
+        the landing candidate its plan took (a hint for neighbours; -1: none)."""
         primal, lam_x, lam_g = guess
         key = round(target_m, 5)
         with self._lock:
@@ -205,7 +226,8 @@ class SolutionCache:
             def write(fh: object) -> None:
                 np.savez(fh, primal=primal, lam_x=lam_x, lam_g=lam_g,  # type: ignore[arg-type]
                          objective=np.array(objective),
-                         target_offset=np.array(target_offset_m))
+                         target_offset=np.array(target_offset_m),
+                         landing_candidate=np.array(int(landing_candidate)))
 
             if not self._write(existing, write):
                 return
@@ -221,7 +243,7 @@ class SolutionCache:
             for key in candidates:
                 entry = self._load_entry(self._path(key))
                 if entry is not None:
-                    return CachedSolution(key, entry[0], entry[2])
+                    return CachedSolution(key, entry[0], entry[2], entry[3])
                 self._index().remove(key)  # bad or gone: its target is solved afresh
             return None
 
