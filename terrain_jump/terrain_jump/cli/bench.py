@@ -8,7 +8,7 @@ import json
 import multiprocessing
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,11 @@ def add_parser(subparsers: Any) -> None:
     plan.add_argument("--params-dir", type=Path, default=None, metavar="DIR",
                       help="directory with robot.yaml and terrains/")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
+    plan.add_argument("--compare", type=Path, default=None, metavar="TREE",
+                      help="instead: this tree's planner side by side with the one of "
+                      "another checkout's source root TREE (e.g. a worktree of an older "
+                      "commit), alternating rounds in one run: warm and cold requests, cold "
+                      "NLP solves over the paper's ranges, medians and ratios")
     plan.set_defaults(func=run_bench_plan)
     stream = sub.add_parser(
         "stream", help="segment streaming on a real-time rig while the planner solves cold",
@@ -76,6 +81,29 @@ def add_parser(subparsers: Any) -> None:
     stream.set_defaults(func=run_bench_stream)
     bench.set_defaults(func=lambda args: report_error(
         "terrain-jump bench", "give a BENCHMARK: plan or stream (`terrain-jump bench --help`)"))
+
+
+def _run_comparison(args: argparse.Namespace, terrains: list[str],
+                    progress: Callable[[str], None]) -> int:
+    """``bench plan --compare TREE``."""
+    from terrain_jump.planning import bench_compare
+
+    tree = args.compare
+    if not (tree / "terrain_jump" / "terrain_jump" / "planning" / "service.py").is_file():
+        return report_error("terrain-jump bench plan", f"--compare: {str(tree)!r} is not a "
+                            f"source tree of this project (no terrain_jump/terrain_jump/"
+                            f"planning/service.py)")
+    try:
+        result = bench_compare.run_comparison(
+            other_tree=tree, terrains=terrains, repeats=args.repeats, nodes=args.nodes,
+            params_dir=args.params_dir, progress=progress)
+    except RuntimeError as exc:
+        return report_error("terrain-jump bench plan", str(exc))
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(bench_compare.format_comparison(result))
+    return 0
 
 
 def run_bench_plan(args: argparse.Namespace) -> int:
@@ -108,6 +136,8 @@ def run_bench_plan(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
+    if args.compare is not None:
+        return _run_comparison(args, terrains, progress)
     result = plan_bench.run(terrains=terrains, repeats=args.repeats, params_dir=args.params_dir,
                             nodes=args.nodes, with_plan=not args.no_plan, progress=progress,
                             range_mode=args.range_mode)

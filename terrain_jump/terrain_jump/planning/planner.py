@@ -36,6 +36,7 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -642,8 +643,9 @@ def package_plan(step: PackageInput) -> Plan:
         predicted = float(st[2, -1] - st[2, 0])
     rest = model.rest_state(params)
     target = step.target_apex_height_m
+    parameters_yaml, fingerprint = _parameters_text(params)
     plan_id = (
-        f"{params.terrain.name}-{target * 1e3:.1f}mm-{params.fingerprint()[:8]}-"
+        f"{params.terrain.name}-{target * 1e3:.1f}mm-{fingerprint[:8]}-"
         f"{uuid.uuid4().hex[:8]}"
     )
     liftoff_index = solution.phase_start_index[-1]
@@ -675,9 +677,16 @@ def package_plan(step: PackageInput) -> Plan:
         objective=float(solution.objective),
         warm_start_from=step.warm_start_from,
         stamp_unix_s=time.time(),
-        parameters_yaml=params.to_yaml(),
+        parameters_yaml=parameters_yaml,
         **whole,  # type: ignore[arg-type]
     )
+
+
+@lru_cache(maxsize=16)
+def _parameters_text(params: ModelParams) -> tuple[str, str]:
+    """The parameter set's YAML and fingerprint, once per set (dumping the YAML costs a
+    few ms, a tenth of a warm request)."""
+    return params.to_yaml(), params.fingerprint()
 
 
 def _whole_jump_fields(landing: Landing | None) -> dict[str, object]:

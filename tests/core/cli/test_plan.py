@@ -64,6 +64,7 @@ def test_plan_text_output_names_the_result(cli):
         (["sweep", "--terrain", "rigid", "--heights", "0.001:1:0.0001"], "too many"),
         (["bench", "plan", "--terrain", "mud"], "unknown terrain 'mud'"),
         (["bench", "plan", "--repeats", "0"], "must be in [1, 1000]"),
+        (["bench", "plan", "--compare", "/no/such/tree"], "is not a source tree"),
     ],
 )
 def test_bad_input_exits_2_with_a_clear_message(capsys, tmp_path, argv, message):
