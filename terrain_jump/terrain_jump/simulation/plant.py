@@ -495,6 +495,18 @@ class Plant:
         twin._command = self._command.copy()
         return twin
 
+    def resume_at(self, t_s: float, state: ArrayLike) -> None:
+        """Take up time ``t_s`` and ``state`` (same phase, no event between): the end of a
+        segment the simulator computed in closed form from this plant's state."""
+        x = np.asarray(state, dtype=float)
+        if not (math.isfinite(t_s) and t_s >= self._t) or x.shape != self._x.shape or (
+                not np.all(np.isfinite(x))):
+            raise SimulationError(f"resume_at: a finite time from {self._t!r} s on and a "
+                                  f"finite state of {model.N_STATES} values, got {t_s!r}")
+        if self._halted is not None or self._change_pending:
+            raise SimulationError("resume_at: the plant is halted or at a phase change")
+        self._t, self._x = float(t_s), x.copy()
+
     # --- what it is now ------------------------------------------------------------
 
     @property

@@ -19,19 +19,20 @@ would, in a fraction of the time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from terrain_jump import model
 from terrain_jump.params import ModelParams
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["LinearSettling", "linear_settling"]
+__all__ = ["LinearSettling", "driven_motion", "linear_settling"]
 
 # The moving states of a foot-fixed phase (z_f and zdot_f are constants there).
 MOVING = (0, 1, 2, 3, 6)
@@ -128,3 +129,112 @@ def linear_settling(params: ModelParams, phase: str, t0_s: float, x0: FloatArray
             return None
     return LinearSettling(float(t0_s), x0, equilibrium, eigenvalues, modes, f_m.ravel(),
                           f_jac)
+
+
+# --- a foot-fixed phase under a moving command -------------------------------------------
+
+
+@lru_cache(maxsize=32)
+def _driven_parts(params: ModelParams, phase: str) -> ca.Function:
+    """(x, [z_d, zdot_d, zddot_d]) -> (xdot, d xdot/dx, d xdot/du, guards, d guards/dx),
+    without the current limit."""
+    from terrain_jump.simulation.plant import _guards  # the plant's own guard expressions
+
+    x = ca.SX.sym("x", model.N_STATES)
+    u = ca.SX.sym("u", 3)
+    xdot, _ = model.phase_dynamics(params, phase, x, u[0], u[1], u[2], saturate=False)
+    xdot_v = ca.vertcat(*xdot)
+    guards = ca.vertcat(*_guards(params, phase, x, ca.SX(0.0)))
+    return ca.Function(f"driven_{phase}", [x, u],
+                       [xdot_v, ca.jacobian(xdot_v, x), ca.jacobian(xdot_v, u), guards,
+                        ca.jacobian(guards, x)])
+
+
+def driven_motion(params: ModelParams, phase: str, t0_s: float, x0: FloatArray,
+                  time_s: ArrayLike, breaks_s: FloatArray, coefficients: FloatArray,
+                  guard_tolerances: FloatArray) -> FloatArray | None:
+    """The states (columns) at ``time_s`` (increasing, after t0) from ``x0`` at t0 in the
+    foot-fixed ``phase`` without a current limit, under the command's cubic pieces
+    (``breaks_s``: its sample times, ``coefficients``: c0..c3 per piece as
+    :meth:`HermiteCommand.coefficients`; held after the last sample). Exact: on each
+    piece the motion is a cubic particular solution (x_p' = A x_p + B u(s) + b, solved
+    coefficient by coefficient) plus the decaying modes. None when a guard falls below
+    minus its tolerance at one of the samples (an event: the caller integrates that
+    part, and locates it, instead; the plant too sees events on such a grid only) or
+    the system matrix is not diagonalisable and stable."""
+    if phase not in model.FOOT_FIXED_PHASES:
+        return None
+    times = np.asarray(time_s, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    idx = list(MOVING)
+    k0 = int(np.clip(np.searchsorted(breaks_s, t0_s, side="right") - 1, 0, len(breaks_s) - 1))
+    u0 = _piece_input(breaks_s, coefficients, k0, t0_s)
+    xdot, jx, ju, g, gx = (np.array(v, dtype=float) for v in _driven_parts(params, phase)(
+        x0, u0))
+    a = jx[np.ix_(idx, idx)]
+    b_u = ju[idx, :]
+    b = xdot.ravel()[idx] - a @ x0[idx] - b_u @ u0
+    eigenvalues, vectors = np.linalg.eig(a)
+    if not np.all(eigenvalues.real < 0.0) or np.linalg.cond(vectors) > _MAX_CONDITION:
+        return None
+    v_inv = np.linalg.inv(vectors)
+    a_inv = np.linalg.inv(a)
+    out = np.repeat(x0[:, None], len(times), axis=1)
+    x_start, t_start, k, i = x0[idx], float(t0_s), k0, 0
+    while i < len(times):
+        if k >= len(breaks_s) - 1:  # after the last sample: held, zero velocity
+            t_k, c, t_end = float(breaks_s[-1]), np.array([coefficients[-1] @ _ends(
+                float(breaks_s[-1] - breaks_s[-2])), 0.0, 0.0, 0.0]), math.inf
+        else:
+            t_k, c, t_end = float(breaks_s[k]), coefficients[k], float(breaks_s[k + 1])
+        # u(s) = U @ [1, s, s^2, s^3] for z_d, zdot_d, zddot_d
+        u_poly = np.array([[c[0], c[1], c[2], c[3]], [c[1], 2 * c[2], 3 * c[3], 0.0],
+                           [2 * c[2], 6 * c[3], 0.0, 0.0]])
+        f = b_u @ u_poly
+        f[:, 0] += b
+        p3 = -a_inv @ f[:, 3]
+        p2 = a_inv @ (3.0 * p3 - f[:, 2])
+        p1 = a_inv @ (2.0 * p2 - f[:, 1])
+        p0 = a_inv @ (p1 - f[:, 0])
+        poly = np.column_stack([p0, p1, p2, p3])
+
+        def particular(s: FloatArray, poly: FloatArray = poly) -> FloatArray:
+            return poly[:, [0]] + s * (poly[:, [1]] + s * (poly[:, [2]] + s * poly[:, [3]]))
+
+        h0 = v_inv @ (x_start - particular(np.array([t_start - t_k]))[:, 0])
+        j = int(np.searchsorted(times, t_end, side="right"))
+        ts = times[i:j]
+        if len(ts):
+            exponent = np.outer(eigenvalues, ts - t_start)
+            exponent.real = np.maximum(exponent.real, -200.0)
+            out[idx, i:j] = particular(ts - t_k) + np.real(
+                np.einsum("ij,jk->ik", vectors * h0[None, :], np.exp(exponent)))
+        i = j
+        if i < len(times):  # on to the next piece from its start
+            growth = np.exp(np.maximum(eigenvalues.real * (t_end - t_start), -200.0)
+                            + 1j * eigenvalues.imag * (t_end - t_start))
+            x_start = particular(np.array([t_end - t_k]))[:, 0] + np.real(
+                vectors @ (h0 * growth))
+            t_start, k = t_end, k + 1
+    guards = g.ravel()[:, None] + gx @ (np.hstack([x0[:, None], out]) - x0[:, None])
+    guards += np.ravel(guard_tolerances)[:, None]
+    if np.any((guards[:, :-1] >= 0.0) & (guards[:, 1:] < 0.0)) or np.any(guards[:, 0] < 0.0):
+        return None
+    return out
+
+
+def _ends(h: float) -> FloatArray:
+    """[1, h, h^2, h^3]: a cubic piece's coefficients dotted with it give its end value."""
+    return np.array([1.0, h, h * h, h ** 3])
+
+
+def _piece_input(breaks_s: FloatArray, coefficients: FloatArray, k: int, t_s: float
+                 ) -> FloatArray:
+    """[z_d, zdot_d, zddot_d] at t_s on piece k (held after the last sample)."""
+    if k >= len(breaks_s) - 1:
+        return np.array([float(coefficients[-1] @ _ends(float(breaks_s[-1] - breaks_s[-2]))),
+                         0.0, 0.0])
+    s = t_s - float(breaks_s[k])
+    c0, c1, c2, c3 = (float(v) for v in coefficients[k])
+    return np.array([c0 + s * (c1 + s * (c2 + s * c3)), c1 + s * (2 * c2 + 3 * s * c3),
+                     2 * c2 + 6 * s * c3])

@@ -32,7 +32,7 @@ from terrain_jump.simulation.plant import (
     SimulationEvent,
     sample_forces,
 )
-from terrain_jump.simulation.settling import LinearSettling, linear_settling
+from terrain_jump.simulation.settling import LinearSettling, driven_motion, linear_settling
 
 FloatArray = NDArray[np.float64]
 
@@ -291,6 +291,8 @@ def _simulate_to_rest(
     rest_time: float | None = None
     closed: LinearSettling | None = None  # the settling in closed form, once it is certain
     held_from = _held_from_s(command)
+    coefficients = command.coefficients()
+    driven_steps = 0  # steps under the moving command computed in closed form
     closed_step: PlantStep | None = None
     t_now = plant.time_s
     while t_now < t_give_up and plant.halted is None:
@@ -302,7 +304,19 @@ def _simulate_to_rest(
             if closed is not None:
                 break
         t_next = min(t_now + _REST_STEP_S, t_give_up)
-        step = plant.advance_to(t_next, samples=True)
+        step = None
+        if (closed_form_settling and not saturate_current
+                and plant.phase in model.FOOT_FIXED_PHASES):
+            grid = _step_grid(t_now, t_next)
+            states_cf = driven_motion(params, plant.phase, t_now, plant.state, grid,
+                                      command.time_s, coefficients,
+                                      _guard_tolerances(plant.phase))
+            if states_cf is not None:
+                step = PlantStep(grid, states_cf, [plant.phase] * len(grid), [], None)
+                plant.resume_at(t_next, states_cf[:, -1])
+                driven_steps += 1
+        if step is None:  # an event may come in this step: the plant integrates it
+            step = plant.advance_to(t_next, samples=True)
         steps.append(step)
         t_now = t_next
         quiet_since = _quiet_since(step, quiet_since, rest_speed_m_per_s, command.end_time_s)
@@ -345,6 +359,8 @@ def _simulate_to_rest(
                         until="rest", landing_time_s=landing, rest_time_s=rest_time)
     if closed is not None:
         result.extra["closed_form_from_s"] = closed.t0_s
+    if driven_steps:
+        result.extra["closed_form_driven_steps"] = float(driven_steps)
     return result
 
 
@@ -417,6 +433,12 @@ def _quiet_since(step: PlantStep, since: float | None, speed_m_per_s: float,
         return float(step.time_s[0]) if since is None else since
     last_loud = len(quiet) - 1 - int(np.argmax(~quiet[::-1]))
     return None if last_loud == len(quiet) - 1 else float(step.time_s[last_loud + 1])
+
+
+def _guard_tolerances(phase: str) -> FloatArray:
+    from terrain_jump.simulation.plant import _GUARD_TOLS  # the plant's own hysteresis
+
+    return np.array(_GUARD_TOLS[phase])
 
 
 def _held_from_s(command: HermiteCommand) -> float:

@@ -15,7 +15,8 @@ import pytest
 from terrain_jump.commands import HermiteCommand
 from terrain_jump.errors import CommandError
 from terrain_jump.params import load_model_params
-from terrain_jump.simulation.settling import linear_settling
+from terrain_jump.simulation.plant import _GUARD_TOLS, Plant
+from terrain_jump.simulation.settling import driven_motion, linear_settling
 from terrain_jump.simulation.simulator import run_prefix, simulate
 
 M_M, M_R, M_F = 0.948, 0.165, 0.044
@@ -47,14 +48,22 @@ def test_a_run_to_rest_in_closed_form_equals_the_integrated_one(terrain, saturat
     start = closed.extra["closed_form_from_s"]
     assert command.end_time_s <= start < closed.rest_time_s - 1.0
     assert "closed_form_from_s" not in integrated.extra
-    assert closed.rest_time_s == integrated.rest_time_s
-    np.testing.assert_array_equal(closed.time_s, integrated.time_s)
+    # the same sample grid (events located within the integrator's error of the exact
+    # closed form shift the grid after them by as much)
+    assert closed.rest_time_s == pytest.approx(integrated.rest_time_s, abs=1e-6)
+    np.testing.assert_allclose(closed.time_s, integrated.time_s, rtol=0.0, atol=1e-6)
     assert closed.phase == integrated.phase
     assert [e.name for e in closed.events] == [e.name for e in integrated.events]
-    # both within the integrator's tolerance of the truth (rtol 1e-8 over ~5 s of ringing)
-    assert np.max(np.abs(closed.states - integrated.states)) < 1e-6
+    # both within the integrator's tolerance of the truth (rtol 1e-8 over ~5 s of ringing);
+    # a velocity sampled 1e-7 s off near an impact (accelerations of ~50 m/s^2) differs more
+    diff = np.abs(closed.states - integrated.states)
+    assert np.max(diff[[0, 2, 4, 6]]) < 1e-6
+    assert np.max(diff[[1, 3, 5]]) < 2e-5
     for name in ("motor_force_n", "spring_force_n", "ground_force_n"):
-        assert np.max(np.abs(getattr(closed, name) - getattr(integrated, name))) < 1e-4
+        assert np.max(np.abs(getattr(closed, name) - getattr(integrated, name))) < 1e-3
+    # without the current limit the foot-fixed steps under the moving command after the
+    # landing are in closed form too
+    assert (closed.extra.get("closed_form_driven_steps", 0.0) > 0.0) is (not saturate)
     a, b = closed.settled_state(), integrated.settled_state()
     assert a is not None and b is not None
     for key in a:
@@ -153,3 +162,44 @@ def test_a_branch_must_begin_with_the_prefix():
                                         command.velocity_m_per_s)
     with pytest.raises(CommandError, match="does not begin with the prefix"):
         simulate(params, other, until="rest", prefix=prefix)
+
+
+def _from_rest_under_the_sine(terrain: str):
+    params = load_model_params(terrain)
+    sine = HermiteCommand.sine(amplitude_m=0.020, frequency_hz=10.0, cycles=1.0)
+    plant = Plant(params, saturate_current=False, rtol=1e-10, atol=1e-13)
+    plant.append(sine.time_s, sine.position_m, sine.velocity_m_per_s)
+    plant.finish()
+    return params, sine, plant
+
+
+def test_the_driven_closed_form_follows_the_integration_until_an_event():
+    """From rest on rigid ground under the jump's sine (the foot on the ground): the
+    first 30 ms in closed form equal the plant's integration; over the whole sine the
+    takeoff fires, so there is no closed form."""
+    params, sine, plant = _from_rest_under_the_sine("rigid")
+    x0, phase = plant.state, plant.phase
+    step = plant.advance_to(0.03, samples=True)
+    assert not step.events and phase == "stance"
+    tols = np.array(_GUARD_TOLS[phase])
+    mine = driven_motion(params, phase, 0.0, x0, step.time_s, sine.time_s,
+                         sine.coefficients(), tols)
+    assert mine is not None
+    np.testing.assert_allclose(mine, step.states, atol=1e-9)
+    whole = np.linspace(0.0, 0.1, 321)[1:]
+    assert driven_motion(params, phase, 0.0, x0, whole, sine.time_s, sine.coefficients(),
+                         tols) is None
+    assert driven_motion(params, "flight", 0.0, x0, whole, sine.time_s,
+                         sine.coefficients(), tols) is None
+
+
+def test_on_grains_the_yield_at_once_leaves_no_closed_form():
+    """The grains' rest state sits on the yield boundary: the sine makes the foot yield
+    within a microsecond (as the plant finds), so not even 30 ms are in closed form."""
+    params, sine, plant = _from_rest_under_the_sine("poppy_seeds")
+    x0, phase = plant.state, plant.phase
+    step = plant.advance_to(0.03, samples=True)
+    assert [e.name for e in step.events][:1] == ["yield"] and step.events[0].time_s < 1e-5
+    assert driven_motion(params, phase, 0.0, x0, np.linspace(0.0, 0.03, 97)[1:],
+                         sine.time_s, sine.coefficients(),
+                         np.array(_GUARD_TOLS[phase])) is None
