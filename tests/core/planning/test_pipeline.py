@@ -288,3 +288,28 @@ def test_every_kind_of_response_has_its_status(service):
         seen.add(response.status)
     # Every status but BUSY, which only a node answering for a busy service gives.
     assert seen == set(PlanStatus) - {PlanStatus.BUSY}
+
+
+def test_the_landing_screens_a_neighbours_candidate_first(rigid):
+    """At 30 mm on rigid ground the table's first candidates bounce or break a limit: the
+    plan takes a later one and says which. Screened first, that one is taken at once, the
+    same landing; a candidate that is no index of the table changes nothing."""
+    from terrain_jump.planning.planner import LANDING_CANDIDATES, LandingInput, plan_landing
+
+    outcome = plan_jump(rigid, 0.03)
+    assert outcome.success, outcome.message
+    chosen = outcome.landing_candidate
+    assert 0 < chosen < len(LANDING_CANDIDATES)
+    plain = plan_landing(LandingInput(rigid, outcome.solution))
+    first = plan_landing(LandingInput(rigid, outcome.solution, first_candidate=chosen))
+    ignored = plan_landing(LandingInput(rigid, outcome.solution, first_candidate=99))
+    assert plain.candidate == first.candidate == ignored.candidate == chosen
+    assert first.passed and first.landings == 1
+    assert first.z_d == plain.z_d and first.time_s == plain.time_s
+    assert first.simulation.rest_time_s == pytest.approx(plain.simulation.rest_time_s,
+                                                         abs=1e-9)
+    # and a request warm from this plan's solution hands the candidate on
+    s = outcome.solution
+    again = plan_jump(rigid, 0.031, guess=(s.primal, s.lam_x, s.lam_g),
+                      target_offset_m=outcome.target_offset_m, landing_candidate=chosen)
+    assert again.success and again.landing_candidate == chosen

@@ -184,3 +184,25 @@ def test_entries_respect_the_umask_so_a_shared_cache_stays_readable(tmp_path, pa
         os.umask(old)
     for name in ("target_0.05000.npz", "reachable.json"):
         assert stat.S_IMODE((cache.directory / name).stat().st_mode) == 0o644
+
+
+def test_the_landing_candidate_is_kept_and_a_bad_or_missing_one_is_only_a_hint(
+        tmp_path: Path, params) -> None:
+    import warnings
+
+    cache = _cache(tmp_path, params)
+    cache.store(0.05, _guess(), 1.0, 0.001, landing_candidate=3)
+    hit = _cache(tmp_path, params).nearest(0.05)
+    assert hit is not None and hit.landing_candidate == 3
+    # an entry written before the candidate was stored, and one with a nonsense value:
+    # the solution is still offered, without a candidate (-1), and nothing is moved aside
+    path = cache.directory / "target_0.06000.npz"
+    for extra in ({}, {"landing_candidate": np.array(2.5)},
+                  {"landing_candidate": np.array([1, 2])}):
+        np.savez(path, primal=_guess()[0], lam_x=_guess()[1], lam_g=_guess()[2],
+                 objective=np.array(1.0), target_offset=np.array(0.0), **extra)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            hit = _cache(tmp_path, params).nearest(0.06)
+        assert hit is not None and hit.target_m == 0.06 and hit.landing_candidate == -1
+        assert not _aside(cache, path.name)
