@@ -36,6 +36,7 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -51,7 +52,13 @@ from terrain_jump.planning.request import (
     check_target,
     check_time_limit,
 )
-from terrain_jump.simulation.simulator import SimulationResult, simulate
+from terrain_jump.simulation.simulator import (
+    MAX_REST_WAIT_S,
+    RunPrefix,
+    SimulationResult,
+    run_prefix,
+    simulate,
+)
 
 __all__ = [
     "Aim",
@@ -133,6 +140,7 @@ class Neighbour:
     guess: Guess
     source: str = ""  # recorded as the plan's warm_start_from ("cache:rigid:50.0mm", a plan id)
     target_offset_m: float = 0.0  # its NLP target minus its requested one (collocation error)
+    landing_candidate: int = -1  # the landing candidate its plan took (-1: unknown)
 
 
 @dataclass(frozen=True)
@@ -264,6 +272,8 @@ class Verification:
     # The simulated events up to the jump's apex, and those the phase schedule makes.
     events: tuple[str, ...] = ()
     expected_events: tuple[str, ...] = ()
+    # The run up to the command's end, for the landing's runs to branch from.
+    prefix: RunPrefix | None = field(default=None, repr=False, compare=False)
 
     @property
     def events_match(self) -> bool:
@@ -329,8 +339,11 @@ def verify_solution(step: VerifyInput) -> Verification:
     t0 = time.perf_counter()
     command = HermiteCommand.from_samples(solution.time_s, solution.command[0],
                                           solution.command[1])
-    simulation = simulate(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
-                          saturate_current=False)
+    # Run to the command's end (the NLP's apex) once and kept: the landing candidates
+    # branch from there, then this run goes on with the command held.
+    prefix = run_prefix(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
+                        saturate_current=False)
+    simulation = simulate(params, command, prefix=prefix)
     during = simulation.time_s <= solution.time_s[-1]
     force = float(np.max(np.abs(simulation.motor_force_n[during])))
     stroke = float(np.max(np.abs(simulation.state("z_m") - simulation.state("z_r"))[during]))
@@ -343,6 +356,7 @@ def verify_solution(step: VerifyInput) -> Verification:
         time_s=time.perf_counter() - t0,
         events=events_to_apex(simulation),
         expected_events=expected_events(params.terrain.phase_schedule),
+        prefix=prefix,
     )
 
 
@@ -380,6 +394,7 @@ LANDING_RETURN_S = 0.3  # then the return to z_d = 0 (slow: 0.1 m/s at most)
 # A candidate is screened over this long after its command's end (bounces come within
 # it); the one chosen is then run to rest.
 LANDING_SCREEN_S = 0.4
+LANDING_PROBE_S = 0.5  # the touchdown is looked for this long after the probe's command
 # The landing command's speed bound [m/s]: below what the planner's own plans command
 # before the apex (0.3-1.3 m/s over the paper's ranges), so the drive follows it.
 LANDING_MAX_SPEED_M_PER_S = 1.0
@@ -396,6 +411,10 @@ class LandingInput:
 
     params: ModelParams
     solution: nlp.NLPSolution
+    # The solution's command run from rest to its end (the verification's); None: run here.
+    prefix: RunPrefix | None = None
+    # A candidate to screen first (a neighbouring target's choice; -1: the table's order).
+    first_candidate: int = -1
 
 
 @dataclass(frozen=True)
@@ -491,15 +510,30 @@ def _landing_figures(params: ModelParams, sim: SimulationResult, apex_s: float
             limits.min_rod_foot_distance_m / max(float(np.min(rod_foot)), 1e-12))
 
 
+def _candidate_order(first: int) -> list[int]:
+    """Indices into LANDING_CANDIDATES in screening order: ``first`` (if one of them)
+    then the others in the table's order."""
+    order = list(range(len(LANDING_CANDIDATES)))
+    if 0 <= first < len(order):
+        order.remove(first)
+        order.insert(0, first)
+    return order
+
+
 def plan_landing(step: LandingInput) -> Landing:
     """Choose the command after the apex: each candidate of LANDING_CANDIDATES is
     simulated (without the current limit, so a force beyond it shows) through its
     landing; the first that lands once (no bounce) within the force, stroke and rod-foot
     limits is taken, else the one within the limits with the fewest touchdowns and the
-    lowest peak force. The choice is then run to rest, unless its screen already came
-    to rest (the same run: both start from rest and differ only in when they give up).
-    Candidates whose command after the apex would be faster than
-    LANDING_MAX_SPEED_M_PER_S are skipped."""
+    lowest peak force. ``first_candidate`` (a neighbouring target's choice, which
+    usually suits this one too) is screened first, saving the screens of those before
+    it in the table when it lands once within the limits. Every run branches at the
+    apex from one run of the solution's command
+    (:func:`~terrain_jump.simulation.simulator.run_prefix`). A screen gives up
+    LANDING_SCREEN_S after its command's end unless its settling is in closed form by
+    then (no event and no limit can come any more, so it goes on to rest cheaply); a
+    choice whose screen gave up is run to rest. Candidates whose command after the apex
+    would be faster than LANDING_MAX_SPEED_M_PER_S are skipped."""
     params, solution = step.params, step.solution
     t0 = time.perf_counter()
     apex = float(solution.time_s[-1])
@@ -507,24 +541,28 @@ def plan_landing(step: LandingInput) -> Landing:
     brake = _brake(solution)
     t_pre = max(_pre_landing_time(params, solution), (brake[0] or [apex])[0] + 1e-3)
     touchdowns: dict[float, float | None] = {}
+    # Every candidate's command begins with the solution's: its run up to the apex is
+    # integrated once and each candidate branches from it.
+    prefix = step.prefix or run_prefix(params, HermiteCommand.from_samples(
+        solution.time_s, solution.command[0], solution.command[1]), rtol=VERIFY_RTOL,
+        atol=VERIFY_ATOL, saturate_current=False)
     best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList],
                 SimulationResult] | None = None
-    for index, candidate in enumerate(LANDING_CANDIDATES):
+    for index in _candidate_order(step.first_candidate):
+        candidate = LANDING_CANDIDATES[index]
         pre = candidate[0]
         if pre not in touchdowns:  # touchdown with this extension held
             probe = _landing_samples(t_pre, None, candidate, brake)
-            run = simulate(params, _whole_command(solution, probe), rtol=VERIFY_RTOL,
-                           atol=VERIFY_ATOL, saturate_current=False, post_apex_s=1.0)
-            touchdowns[pre] = next((e.time_s for e in run.events
-                                    if e.name == "landing" and e.time_s > apex), None)
+            touchdowns[pre] = prefix.first_landing_s(_whole_command(solution, probe),
+                                                     within_s=LANDING_PROBE_S)
         samples = _landing_samples(t_pre, touchdowns[pre], candidate, brake)
         command = _whole_command(solution, samples)
         t_fine = np.linspace(apex, samples[0][-1], 400)
         if float(np.max(np.abs(command.evaluate(t_fine)[1]))) > speed_limit:
             continue
-        screen = simulate(params, command, rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
-                          saturate_current=False, until="rest",
-                          max_rest_wait_s=LANDING_SCREEN_S)
+        screen = simulate(params, command, prefix=prefix, until="rest",
+                          max_rest_wait_s=LANDING_SCREEN_S,
+                          closed_form_wait_s=MAX_REST_WAIT_S)
         landings, force, stroke, rod_foot = _landing_figures(params, screen, apex)
         inside = max(force, stroke, rod_foot) <= 1.0
         key = (0.0 if inside else 1.0, float(landings), force)
@@ -538,8 +576,8 @@ def plan_landing(step: LandingInput) -> Landing:
                        time_taken_s=time.perf_counter() - t0)
     _, index, samples, whole = best
     if not whole.settled:  # the screen gave up before rest: run the choice to rest
-        whole = simulate(params, _whole_command(solution, samples), rtol=VERIFY_RTOL,
-                         atol=VERIFY_ATOL, saturate_current=False, until="rest")
+        whole = simulate(params, _whole_command(solution, samples), prefix=prefix,
+                         until="rest")
     landings, force, stroke, rod_foot = _landing_figures(params, whole, apex)
     return Landing(samples[0], samples[1], samples[2], whole, landings, force, stroke,
                    rod_foot, index, time.perf_counter() - t0)
@@ -605,8 +643,9 @@ def package_plan(step: PackageInput) -> Plan:
         predicted = float(st[2, -1] - st[2, 0])
     rest = model.rest_state(params)
     target = step.target_apex_height_m
+    parameters_yaml, fingerprint = _parameters_text(params)
     plan_id = (
-        f"{params.terrain.name}-{target * 1e3:.1f}mm-{params.fingerprint()[:8]}-"
+        f"{params.terrain.name}-{target * 1e3:.1f}mm-{fingerprint[:8]}-"
         f"{uuid.uuid4().hex[:8]}"
     )
     liftoff_index = solution.phase_start_index[-1]
@@ -638,9 +677,16 @@ def package_plan(step: PackageInput) -> Plan:
         objective=float(solution.objective),
         warm_start_from=step.warm_start_from,
         stamp_unix_s=time.time(),
-        parameters_yaml=params.to_yaml(),
+        parameters_yaml=parameters_yaml,
         **whole,  # type: ignore[arg-type]
     )
+
+
+@lru_cache(maxsize=16)
+def _parameters_text(params: ModelParams) -> tuple[str, str]:
+    """The parameter set's YAML and fingerprint, once per set (dumping the YAML costs a
+    few ms, a tenth of a warm request)."""
+    return params.to_yaml(), params.fingerprint()
 
 
 def _whole_jump_fields(landing: Landing | None) -> dict[str, object]:
@@ -717,6 +763,7 @@ def plan_jump(
     reachable: tuple[float, float] | None = None,
     target_offset_m: float = 0.0,
     should_stop: Callable[[], bool] | None = None,
+    landing_candidate: int = -1,
 ) -> PlanOutcome:
     """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
 
@@ -727,7 +774,9 @@ def plan_jump(
     ``reachable`` = (lowest, highest) hop heights of this terrain: a target outside
     is refused (OUT_OF_RANGE) before any solve. ``time_limit_s`` caps the wall-clock
     time of IPOPT (all solves). ``should_stop`` is asked at every IPOPT iteration: True
-    ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down). Raises
+    ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down).
+    ``landing_candidate`` (a neighbour's :attr:`PlanOutcome.landing_candidate`) is the
+    landing candidate screened first. Raises
     :class:`~terrain_jump.planning.request.RequestError` for a malformed argument.
     """
     start = time.perf_counter()
@@ -767,7 +816,8 @@ def plan_jump(
                                                    target_apex_height_m))
         tally.timings[f"verify_{tally.corrections}"] = verification.time_s
         if verification.passed:
-            landing = plan_landing(LandingInput(params, solved.solution))
+            landing = plan_landing(LandingInput(params, solved.solution, verification.prefix,
+                                                landing_candidate))
             tally.timings[f"landing_{tally.corrections}"] = landing.time_taken_s
             if landing.passed:
                 break
@@ -801,9 +851,11 @@ def plan_jump(
         solve_time_s=tally.solve_time_s, iterations=tally.iterations,
         warm_start_from=begin.source if begin.warm else "",
     ))
-    return tally.outcome(PlanStatus.PLANNED, _planned(what, plan, tally, begin.warm), solved,
-                         verification, plan=plan,
-                         target_offset_m=aim.nlp_target_m - target_apex_height_m)
+    outcome = tally.outcome(PlanStatus.PLANNED, _planned(what, plan, tally, begin.warm), solved,
+                            verification, plan=plan,
+                            target_offset_m=aim.nlp_target_m - target_apex_height_m)
+    outcome.landing_candidate = -1 if landing is None else landing.candidate
+    return outcome
 
 
 def _missed(params: ModelParams, what: str, verification: Verification, corrections: int) -> str:
