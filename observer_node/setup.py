@@ -21,13 +21,9 @@ setup(
     zip_safe=True,
     maintainer="terrain_jump maintainers",
     maintainer_email="lab@example.org",
-    description="ROS 2 node observing the apex and recording jumps (skeleton)",
+    description="ROS 2 node observing the apex and recording jumps",
     license="Apache-2.0",
     entry_points={
-        # Add the node's executable here ("observer_node = observer_node.observer_node:main"), its
-        # params file to params/ (+ a symlink in observer_node/params/), and its NodeSpec
-        # to terrain_jump/terrain_jump/suite/profiles.py (terrain_bringup's launch file
-        # follows the profiles).
-        "console_scripts": [],
+        "console_scripts": ["observer_node = observer_node.observer_node:main"],
     },
 )

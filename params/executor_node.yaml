@@ -45,5 +45,8 @@ executor_node:
       camera_rate_hz: 1000
       # [px] std of the tracker's noise, before rounding to pixels (1e-4 m each).
       camera_noise_px: 0.5
+      # [s] frames of the ball at rest before each jump's first frame (the camera's
+      # pre-trigger buffer): the rest height the observer measures the apex from.
+      camera_pretrigger_s: 0.1
       # seed of the noise generators.
       seed: 0

@@ -1,4 +1,3 @@
-"""ROS 2 node that turns the camera's /rod_track into /apex observations and
-records each jump into an MCAP bag. Skeleton: the node arrives with the
-observation issue.
+"""ROS 2 node that turns the camera's /rod_track (or frames) into /apex observations and
+records each jump into a rosbag2 bag with MCAP storage (observer_node.observer_node).
 """

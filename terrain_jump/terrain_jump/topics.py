@@ -65,6 +65,32 @@ APEX_TOPIC = "/apex"
 APEX_TYPE = "terrain_msgs/msg/ApexObservation"
 APEX_QOS = EVENT_QOS
 
+#: Camera frames for the observer's built-in tracker (the sim rig's rendered frames,
+#: or a lab camera driver's): a second of frames at 1000 frames/s may queue.
+CAMERA_IMAGE_TOPIC = "/camera/image_raw"
+CAMERA_IMAGE_TYPE = "sensor_msgs/msg/Image"
+CAMERA_IMAGE_QOS = MappingProxyType(
+    {"reliability": "reliable", "durability": "volatile", "history": "keep_last", "depth": 1000}
+)
+
+#: The action's goal status (rclpy's action status QoS: latched, depth 1); the
+#: observer follows the executor's goals on it.
+EXECUTE_JUMP_STATUS_TOPIC = "/execute_jump/_action/status"
+EXECUTE_JUMP_STATUS_TYPE = "action_msgs/msg/GoalStatusArray"
+EXECUTE_JUMP_STATUS_QOS = LATCHED_QOS
+
+#: The executor's result of each jump, as a bag records it (the observer fetches it
+#: from the action's get_result service; nothing publishes it live).
+EXECUTE_JUMP_RESULT_TOPIC = "/execute_jump/result"
+EXECUTE_JUMP_RESULT_TYPE = "terrain_msgs/action/ExecuteJump_Result"
+EXECUTE_JUMP_RESULT_QOS = EVENT_QOS
+
+#: The path of each bag the observer finished (std_msgs/String; the bag's name holds
+#: the plan id, bags.naming).
+JUMP_BAG_TOPIC = "/jump_bag"
+JUMP_BAG_TYPE = "std_msgs/msg/String"
+JUMP_BAG_QOS = EVENT_QOS
+
 
 @dataclass(frozen=True)
 class Endpoint:
@@ -83,6 +109,12 @@ ENDPOINTS: tuple[Endpoint, ...] = (
     Endpoint(ACTUATOR_STATE_TOPIC, ACTUATOR_STATE_TYPE, "topic", ACTUATOR_STATE_QOS),
     Endpoint(ROD_TRACK_TOPIC, ROD_TRACK_TYPE, "topic", ROD_TRACK_QOS),
     Endpoint(APEX_TOPIC, APEX_TYPE, "topic", APEX_QOS),
+    Endpoint(CAMERA_IMAGE_TOPIC, CAMERA_IMAGE_TYPE, "topic", CAMERA_IMAGE_QOS),
+    Endpoint(EXECUTE_JUMP_STATUS_TOPIC, EXECUTE_JUMP_STATUS_TYPE, "topic",
+             EXECUTE_JUMP_STATUS_QOS),
+    Endpoint(EXECUTE_JUMP_RESULT_TOPIC, EXECUTE_JUMP_RESULT_TYPE, "topic",
+             EXECUTE_JUMP_RESULT_QOS),
+    Endpoint(JUMP_BAG_TOPIC, JUMP_BAG_TYPE, "topic", JUMP_BAG_QOS),
 )
 
 #: Topics that a jump's bag records.
@@ -92,6 +124,10 @@ RECORDED_TOPICS: tuple[str, ...] = (
     ROD_TRACK_TOPIC,
     APEX_TOPIC,
 )
+
+#: What the observer records besides: the goal status and the executor's result
+#: (and CAMERA_IMAGE_TOPIC when it tracks frames).
+OBSERVER_EXTRA_TOPICS: tuple[str, ...] = (EXECUTE_JUMP_STATUS_TOPIC, EXECUTE_JUMP_RESULT_TOPIC)
 
 
 def endpoint(name: str) -> Endpoint:

@@ -36,7 +36,9 @@ plant's clock, with Gaussian noise of ``camera_noise_px`` pixels, rounded to
 whole pixels of ``metres_per_pixel``, handed out by
 :meth:`SimRig.take_camera_samples`. Frames come while the plant runs (from
 ``start_motion`` until the robot is at rest again), as a camera triggered
-with the jump would record.
+with the jump would record; with ``camera_pretrigger_s`` the first ones are
+preceded by that much of the ball at rest, timed before point 0 (a high-speed
+camera's pre-trigger buffer: the rest height the apex is measured from).
 
 Model mismatch: the ``*_scale`` parameters multiply terrain and drive
 parameters of the rig's parameter set (:meth:`ModelParams.scaled`); the plan
@@ -150,6 +152,10 @@ _PARAMETERS: tuple[ParameterSpec, ...] = (
                   float_range=(0.0, 100.0)),
     ParameterSpec("metres_per_pixel", 1e-4, "[m] the camera's scale at the ball",
                   float_range=(1e-7, 0.1)),
+    ParameterSpec("camera_pretrigger_s", 0.0,
+                  "[s] frames of the ball at rest handed out with the first frames of a jump, "
+                  "timed before its start (a high-speed camera's pre-trigger buffer), so "
+                  "the rest height before motion is seen", float_range=(0.0, 10.0)),
     ParameterSpec("seed", 0, "seed of the noise generators (the same seed, the same noise)",
                   int_range=(0, 2**31 - 1)),
 )
@@ -167,6 +173,7 @@ class _Settings:
     camera_rate_hz: int
     camera_noise_px: float
     metres_per_pixel: float
+    camera_pretrigger_s: float
     seed: int
 
 
@@ -488,6 +495,7 @@ class SimRig(HardwarePlugin):
             self._first_sample = (0.0, point0.position_m, point0.velocity_m_per_s)
             self._started = True
             self._start_wall_s = time.perf_counter()
+            self._record_pretrigger_locked()
             self._cond.notify_all()
         return Result.success()
 
@@ -526,6 +534,15 @@ class SimRig(HardwarePlugin):
             self._camera.clear()
         return CameraSamples(time_s=[s[0] for s in samples],
                              rod_height_m=[s[1] for s in samples])
+
+    def _record_pretrigger_locked(self) -> None:
+        """The pre-trigger frames: the ball at its rest height (plus the tracker's noise) at
+        -k / rate for the last ``camera_pretrigger_s`` before point 0."""
+        settings = self._settings
+        assert settings is not None
+        count = int(round(settings.camera_pretrigger_s * settings.camera_rate_hz))
+        for k in range(count, 0, -1):
+            self._record_camera_locked(-k / settings.camera_rate_hz, 0.0)
 
     def _record_camera_locked(self, t_s: float, height_m: float) -> None:
         settings = self._settings

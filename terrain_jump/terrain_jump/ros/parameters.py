@@ -132,6 +132,100 @@ EXECUTOR_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
 ))
 
 
+#: The observer node's parameters (observer_node/observer_node/observer_node.py declares
+#: them; params/observer_node.yaml documents them).
+OBSERVER_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
+    ParameterSpec(
+        "bag_dir",
+        "",
+        "Directory the jump bags go into (one rosbag2 bag per jump, named by time, plan, "
+        "terrain and target); empty: ~/terrain_jump_bags.",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "record",
+        True,
+        "true: record one bag per jump; false: observe (publish /apex) only.",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "preroll_s",
+        0.5,
+        "[s] messages kept from before each jump's start and written at the head of its "
+        "bag (the rest height before motion, the latched plan).",
+        read_only=True,
+        float_range=(0.0, 30.0),
+    ),
+    ParameterSpec(
+        "flush_interval_s",
+        0.1,
+        "[s] the bag's chunk is closed and flushed this often: a killed observer loses "
+        "at most that much (terrain-jump bag repair recovers the rest).",
+        read_only=True,
+        float_range=(0.01, 10.0),
+    ),
+    ParameterSpec(
+        "end_linger_s",
+        0.5,
+        "[s] after the goal's end, how long the bag stays open for batches still in "
+        "flight (the executor's last batch may trail its result).",
+        float_range=(0.0, 10.0),
+    ),
+    ParameterSpec(
+        "idle_timeout_s",
+        3.0,
+        "[s] a bag is closed when no message of its plan has come for this long and the "
+        "goal's end was not seen (the executor died, the status was lost).",
+        float_range=(0.1, 600.0),
+    ),
+    ParameterSpec(
+        "apex_top_fraction",
+        0.05,
+        "[-] part of the rise below the peak that the apex fit uses: the rod on its "
+        "actuator is ballistic only near the apex (the landing command retracts it).",
+        float_range=(0.001, 1.0),
+    ),
+    ParameterSpec(
+        "apex_fit_gravity",
+        True,
+        "true: fit the curvature of the top too (the rod moves relative to the body "
+        "in flight); false: fix it at standard gravity.",
+    ),
+    ParameterSpec(
+        "track_frames",
+        False,
+        "true: also run the built-in white-ball tracker on camera frames (image_topic), "
+        "record them, and find the apex from the frames instead of /rod_track.",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "image_topic",
+        "/camera/image_raw",
+        "sensor_msgs/Image topic of the camera frames (mono8 or rgb8), with track_frames.",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "metres_per_pixel",
+        1e-4,
+        "[m] the camera's scale at the ball (frames path).",
+        float_range=(1e-7, 0.1),
+    ),
+    ParameterSpec(
+        "zero_height_row",
+        400.0,
+        "[px] image row of the ball's centre at zero height; rows grow downwards "
+        "(frames path).",
+        float_range=(-1e6, 1e6),
+    ),
+    ParameterSpec(
+        "threshold",
+        128,
+        "[-] grey level above which a pixel is the ball (frames path).",
+        int_range=(1, 254),
+    ),
+))
+
+
 def prefixed(plugin_name: str, specs: tuple[ParameterSpec, ...]) -> tuple[ParameterSpec, ...]:
     """A plugin's parameter table as the executor declares it: '<plugin>.<name>',
     read-only (the plugin reads them once, at configure)."""
@@ -180,7 +274,7 @@ class _NodeTables(Mapping[str, tuple[ParameterSpec, ...]]):
     """NODE_PARAMETERS: the executor's table is built on first use (it loads the
     installed plugins' classes, which importing this module must not do)."""
 
-    _names = ("planner_node", "executor_node")
+    _names = ("planner_node", "executor_node", "observer_node")
 
     def __init__(self) -> None:
         self._executor: tuple[ParameterSpec, ...] | None = None
@@ -188,6 +282,8 @@ class _NodeTables(Mapping[str, tuple[ParameterSpec, ...]]):
     def __getitem__(self, key: str) -> tuple[ParameterSpec, ...]:
         if key == "planner_node":
             return PLANNER_PARAMETERS
+        if key == "observer_node":
+            return OBSERVER_PARAMETERS
         if key == "executor_node":
             if self._executor is None:
                 self._executor = executor_parameters()

@@ -44,12 +44,14 @@ class Profile:
 SIM_NODES: tuple[NodeSpec, ...] = (
     NodeSpec("planner_node", "planner_node", "planner_node", "planner_node.yaml"),
     NodeSpec("executor_node", "executor_node", "executor_node", "executor_node.yaml"),
+    NodeSpec("observer_node", "observer_node", "observer_node", "observer_node.yaml"),
 )
 
 PROFILES: dict[str, Profile] = {
     "sim": Profile(
         "sim",
-        "the suite with the simulated rig (planner, executor with the sim plugin; no hardware)",
+        "the suite with the simulated rig (planner, executor with the sim plugin, observer "
+        "recording a bag per jump; no hardware)",
         SIM_NODES,
     ),
     "lab": Profile(

@@ -1,0 +1,402 @@
+"""The observer node: the apex of every jump on /apex, and one MCAP bag per jump.
+
+Thin rclpy glue around the core: ``terrain_jump.bags.recorder.JumpRecorder``
+(pre-roll ring buffer, one rosbag2 bag per jump, write errors caught),
+``terrain_jump.observation.apex.detect_apex`` and, for camera frames,
+``terrain_jump.observation.tracker.BallTracker``.
+
+Following the executor's jumps: the goal status topic
+(``/execute_jump/_action/status``) says when a goal starts and when it ends,
+including goals that end without a single sample (a refused plan, a fault
+before motion) and a jump whose last batches trail its result; it is latched,
+so an observer started mid-jump still learns of the running goal. The bag
+itself opens with the first stream message (/actuator_state, /rod_track)
+carrying the goal's plan id, because the status carries no plan id and the
+bag's name does; a goal that never streams gets no bag. A new plan id on the
+stream with no status seen (a lost status, an executor of another version)
+starts a jump too, closed after ``idle_timeout_s`` of silence: the stream
+alone would be a workable trigger, but only the status says a jump is over.
+At the end the executor's result is fetched from the action's get_result
+service and recorded on /execute_jump/result.
+
+Recording: every subscription is ``raw=True``: the CDR bytes go into the bag
+as received (log time = receive time); only the plan's id, the batches' plan
+id and the camera samples are deserialized, for naming and the apex. A bag
+holds the pre-roll (``preroll_s``: the latched plan and the rest before
+motion), /jump_plan, /actuator_state (commanded z_d and the measured state),
+/rod_track, the goal status, the camera frames (``track_frames``), the
+observer's /apex and the executor's result, with the plan's parameter set
+(``parameters_yaml``) and the observer's parameters in metadata custom_data.
+
+Crash safety: SIGINT / SIGTERM finish the jump in progress (apex if it can be
+found, bag closed with its metadata) before the node exits
+(``terrain_jump.ros.node.run_node`` calls :meth:`ObserverNode.stop`). SIGKILL
+leaves a bag flushed up to ``flush_interval_s`` ago, which ``terrain-jump bag
+repair`` makes readable. A bag directory that cannot be written (read-only,
+full) is an ERROR line per jump naming the directory and the reason; the node
+goes on observing and publishing /apex, and the rest of the suite is not
+affected.
+
+Parameters: params/observer_node.yaml and
+``terrain_jump.ros.parameters.OBSERVER_PARAMETERS``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from action_msgs.msg import GoalStatus, GoalStatusArray
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Image
+from std_msgs.msg import String
+from terrain_msgs.action import ExecuteJump
+from terrain_msgs.msg import ActuatorStateBatch, ApexObservation, JumpPlan, RodTrackBatch
+
+from terrain_jump import topics
+from terrain_jump.bags.recorder import JumpRecorder
+from terrain_jump.bags.writer import TopicSpec, suite_topics
+from terrain_jump.observation.apex import ObservationError, detect_apex
+from terrain_jump.observation.tracker import BallTracker
+from terrain_jump.ros.node import StartupError, SuiteNode, run_node
+from terrain_jump.ros.parameters import OBSERVER_PARAMETERS
+from terrain_jump.ros.qos import qos_profile
+
+NODE_NAME = "observer_node"
+DEFAULT_BAG_DIR = "~/terrain_jump_bags"
+#: How long the end of a jump waits for the executor's result at most [s].
+RESULT_WAIT_S = 2.0
+#: Plans remembered by id (for the bag's name and metadata).
+PLANS_KEPT = 20
+_ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING)
+_TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
+
+
+@dataclass
+class _Jump:
+    """The jump being observed."""
+
+    goal_id: bytes | None  # None: started from the stream alone
+    plan_id: str = ""
+    bag: Path | None = None
+    bag_failed: bool = False
+    ended_at: float | None = None  # time.monotonic() of the goal's end
+    last_message: float = field(default_factory=time.monotonic)
+    result: Any = None  # ExecuteJump.Result
+    result_done: bool = False
+    track_t: list[np.ndarray] = field(default_factory=list)
+    track_h: list[np.ndarray] = field(default_factory=list)
+    frame_t: list[float] = field(default_factory=list)
+    frame_h: list[float] = field(default_factory=list)
+
+
+class ObserverNode(SuiteNode):
+    """The observer (see the module). Raises StartupError."""
+
+    PARAMETERS = OBSERVER_PARAMETERS
+
+    def __init__(self, *, node_name: str = NODE_NAME, argv: list[str] | None = None,
+                 **node_kwargs: Any) -> None:
+        super().__init__(node_name, argv=argv, **node_kwargs)
+        p = {spec.name: self.get_parameter(spec.name).value for spec in self.PARAMETERS}
+        self._params = p
+        self._lock = threading.RLock()
+        self._jump: _Jump | None = None
+        self._seen_goals: set[bytes] = set()
+        self._plans: dict[str, JumpPlan] = {}
+        self._track_frames = bool(p["track_frames"])
+        self._image_topic = str(p["image_topic"]).strip() or topics.CAMERA_IMAGE_TOPIC
+        self._tracker: BallTracker | None = None
+        if self._track_frames:
+            try:
+                self._tracker = BallTracker(metres_per_pixel=float(p["metres_per_pixel"]),
+                                            zero_height_row=float(p["zero_height_row"]),
+                                            threshold=int(p["threshold"]))
+            except ValueError as exc:
+                raise StartupError(f"frames path: {exc}") from exc
+        self._bag_dir = Path(str(p["bag_dir"]).strip() or DEFAULT_BAG_DIR).expanduser()
+        extra = [TopicSpec(name, topics.endpoint(name).type, topics.qos_for(name))
+                 for name in topics.OBSERVER_EXTRA_TOPICS]
+        if self._track_frames:
+            extra.append(TopicSpec(self._image_topic, topics.CAMERA_IMAGE_TYPE,
+                                   topics.qos_for(topics.CAMERA_IMAGE_TOPIC)))
+        self._recorder: JumpRecorder | None = None
+        if p["record"]:
+            self._recorder = JumpRecorder(
+                self._bag_dir, suite_topics(extra), preroll_s=float(p["preroll_s"]),
+                flush_interval_s=float(p["flush_interval_s"]),
+                keep_latest=[topics.JUMP_PLAN_TOPIC])
+            problem = _directory_problem(self._bag_dir)
+            if problem:
+                self.get_logger().error(f"bag_dir {str(self._bag_dir)!r}: {problem}: jumps will "
+                                        "not be recorded (observing goes on)")
+
+        group = MutuallyExclusiveCallbackGroup()  # one callback at a time: simple state
+        self._apex_pub = self.create_publisher(ApexObservation, topics.APEX_TOPIC,
+                                               qos_profile(topics.APEX_QOS))
+        self._bag_pub = self.create_publisher(String, topics.JUMP_BAG_TOPIC,
+                                              qos_profile(topics.JUMP_BAG_QOS))
+        self._subs = [
+            self.create_subscription(JumpPlan, topics.JUMP_PLAN_TOPIC, self._on_plan,
+                                     qos_profile(topics.JUMP_PLAN_QOS), raw=True,
+                                     callback_group=group),
+            self.create_subscription(
+                ActuatorStateBatch, topics.ACTUATOR_STATE_TOPIC,
+                lambda raw: self._on_stream(topics.ACTUATOR_STATE_TOPIC, ActuatorStateBatch, raw),
+                qos_profile(topics.ACTUATOR_STATE_QOS), raw=True, callback_group=group),
+            self.create_subscription(
+                RodTrackBatch, topics.ROD_TRACK_TOPIC,
+                lambda raw: self._on_stream(topics.ROD_TRACK_TOPIC, RodTrackBatch, raw),
+                qos_profile(topics.ROD_TRACK_QOS), raw=True, callback_group=group),
+            self.create_subscription(GoalStatusArray, topics.EXECUTE_JUMP_STATUS_TOPIC,
+                                     self._on_status, qos_profile(topics.EXECUTE_JUMP_STATUS_QOS),
+                                     raw=True, callback_group=group),
+        ]
+        if self._track_frames:
+            self._subs.append(self.create_subscription(
+                Image, self._image_topic, self._on_image,
+                qos_profile(topics.CAMERA_IMAGE_QOS), raw=True, callback_group=group))
+        self._result_client = self.create_client(
+            ExecuteJump.Impl.GetResultService, f"{topics.EXECUTE_JUMP_ACTION}/_action/get_result",
+            callback_group=group)
+        self._timer = self.create_timer(0.05, self._housekeeping, callback_group=group)
+        where = f"bags in {self._bag_dir}" if self._recorder else "recording off"
+        frames = f", tracking frames on {self._image_topic}" if self._track_frames else ""
+        self.get_logger().info(
+            f"ready: following {topics.EXECUTE_JUMP_ACTION}, apex on {topics.APEX_TOPIC} from "
+            f"{self._image_topic if self._track_frames else topics.ROD_TRACK_TOPIC}; {where}"
+            f"{frames}")
+
+    # -- subscriptions -------------------------------------------------------------
+    def _record(self, topic: str, raw: bytes) -> None:
+        if self._recorder is not None:
+            self._recorder.record(topic, raw, time.time_ns())
+
+    def _on_plan(self, raw: bytes) -> None:
+        msg = deserialize_message(raw, JumpPlan)
+        with self._lock:
+            self._plans[msg.id] = msg
+            while len(self._plans) > PLANS_KEPT:
+                self._plans.pop(next(iter(self._plans)))
+            self._record(topics.JUMP_PLAN_TOPIC, raw)
+
+    def _on_status(self, raw: bytes) -> None:
+        msg = deserialize_message(raw, GoalStatusArray)
+        with self._lock:
+            self._record(topics.EXECUTE_JUMP_STATUS_TOPIC, raw)
+            for status in msg.status_list:
+                gid = bytes(status.goal_info.goal_id.uuid)
+                jump = self._jump
+                if status.status in _ACTIVE and gid not in self._seen_goals:
+                    self._seen_goals.add(gid)
+                    if jump is not None and jump.goal_id is None and jump.ended_at is None:
+                        jump.goal_id = gid  # its stream came first
+                    elif jump is None or jump.ended_at is not None:
+                        if jump is not None:
+                            self._finish("a new goal started")
+                        self._jump = _Jump(goal_id=gid)
+                    # else: a goal sent during a jump; the executor answers it "busy"
+                elif status.status in _TERMINAL:
+                    if jump is not None and jump.goal_id == gid and jump.ended_at is None:
+                        jump.ended_at = time.monotonic()
+                        self._ask_result(jump, status.goal_info.goal_id)
+                    self._seen_goals.add(gid)  # an old goal (before this node started)
+
+    def _on_stream(self, topic: str, msgtype: Any, raw: bytes) -> None:
+        msg = deserialize_message(raw, msgtype)
+        plan_id = str(msg.plan_id)
+        with self._lock:
+            jump = self._jump
+            if plan_id:
+                if jump is None or (jump.plan_id and jump.plan_id != plan_id):
+                    if jump is not None:
+                        self._finish(f"plan {plan_id!r} started streaming")
+                    jump = self._jump = _Jump(goal_id=None)
+                if not jump.plan_id:
+                    jump.plan_id = plan_id
+                    self._open_bag(jump)
+                jump.last_message = time.monotonic()
+            self._record(topic, raw)
+            if (topic == topics.ROD_TRACK_TOPIC and jump is not None and plan_id
+                    and plan_id == jump.plan_id):
+                jump.track_t.append(np.asarray(msg.time, dtype=float))
+                jump.track_h.append(np.asarray(msg.rod_height, dtype=float))
+
+    def _on_image(self, raw: bytes) -> None:
+        msg = deserialize_message(raw, Image)
+        with self._lock:
+            self._record(self._image_topic, raw)
+            jump = self._jump
+            assert self._tracker is not None
+            found = self._tracker.track_image(msg.height, msg.width, msg.encoding, msg.step,
+                                              bytes(msg.data))
+            if jump is not None and found is not None:
+                jump.frame_t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                jump.frame_h.append(found.height_m)
+
+    # -- a jump's bag --------------------------------------------------------------
+    def _open_bag(self, jump: _Jump) -> None:
+        if self._recorder is None:
+            return
+        plan = self._plans.get(jump.plan_id)
+        custom = {"plan_id": jump.plan_id,
+                  "observer_parameters": json.dumps(self._params, sort_keys=True)}
+        if plan is not None:
+            custom.update(terrain=plan.terrain,
+                          target_apex_height_m=repr(float(plan.target_apex_height)),
+                          predicted_apex_height_m=repr(float(plan.predicted_apex_height)),
+                          parameters_yaml=plan.parameters_yaml)
+        jump.bag = self._recorder.start(
+            jump.plan_id, plan.terrain if plan is not None else "unknown",
+            float(plan.target_apex_height) if plan is not None else 0.0, custom_data=custom)
+        if jump.bag is None:
+            jump.bag_failed = True
+            self.get_logger().error(f"jump {jump.plan_id}: cannot record it: "
+                                    f"{self._recorder.last_error} (observing goes on)")
+        else:
+            self.get_logger().info(f"jump {jump.plan_id}: recording {jump.bag}")
+
+    def _ask_result(self, jump: _Jump, goal_id: Any) -> None:
+        if not self._result_client.service_is_ready():
+            jump.result_done = True
+            return
+        request = ExecuteJump.Impl.GetResultService.Request()
+        request.goal_id = goal_id
+
+        def done(future: Any) -> None:
+            response = future.result() if not future.cancelled() else None
+            with self._lock:
+                jump.result = None if response is None else response.result
+                jump.result_done = True
+
+        self._result_client.call_async(request).add_done_callback(done)
+
+    def _housekeeping(self) -> None:
+        with self._lock:
+            jump = self._jump
+            if jump is None:
+                return
+            now = time.monotonic()
+            linger = float(self.get_parameter("end_linger_s").value)
+            if jump.ended_at is not None:
+                waited = now - jump.ended_at
+                if waited >= linger and (jump.result_done or waited >= linger + RESULT_WAIT_S):
+                    self._finish("the goal ended")
+            elif (jump.plan_id and now - jump.last_message
+                  >= float(self.get_parameter("idle_timeout_s").value)):
+                self._finish("no message of the plan for idle_timeout_s (goal end not seen)")
+
+    def _apex(self, jump: _Jump) -> Any:
+        """The jump's ApexObservation message, or None with the reason logged."""
+        top = float(self.get_parameter("apex_top_fraction").value)
+        fit_g = bool(self.get_parameter("apex_fit_gravity").value)
+        if self._track_frames:
+            t, h = np.asarray(jump.frame_t), np.asarray(jump.frame_h)
+        else:
+            t = np.concatenate(jump.track_t) if jump.track_t else np.zeros(0)
+            h = np.concatenate(jump.track_h) if jump.track_h else np.zeros(0)
+        keep = _increasing(t)
+        try:
+            obs = detect_apex(t[keep], h[keep], plan_id=jump.plan_id, top_fraction=top,
+                              fit_gravity=fit_g)
+        except ObservationError as exc:
+            self.get_logger().warning(f"jump {jump.plan_id}: no apex: {exc}")
+            return None
+        if int(t.size - keep.sum()):
+            self.get_logger().warning(f"jump {jump.plan_id}: {int(t.size - keep.sum())} camera "
+                                      "samples out of order, skipped")
+        msg = ApexObservation()
+        now_ns = time.time_ns()
+        msg.stamp.sec, msg.stamp.nanosec = divmod(now_ns, 1_000_000_000)
+        msg.plan_id = jump.plan_id
+        msg.apex_height = float(obs.apex_height_m)
+        # The frames' times are camera stamps: counted from the motion the fit found.
+        msg.apex_time = float(obs.apex_time_s - (obs.motion_start_time_s
+                                                 if self._track_frames else 0.0))
+        plan = self._plans.get(jump.plan_id)
+        msg.target_apex_height = float(plan.target_apex_height) if plan is not None else 0.0
+        msg.fit_rms_residual = float(obs.fit_rms_residual_m)
+        msg.samples_used = int(obs.samples_used)
+        return msg
+
+    def _finish(self, why: str) -> None:
+        """End the jump: its apex on /apex and in the bag, the result, the bag closed."""
+        jump, self._jump = self._jump, None
+        if jump is None:
+            return
+        apex = self._apex(jump) if jump.plan_id else None
+        if apex is not None and self.context.ok():
+            self._apex_pub.publish(apex)
+        recorder = self._recorder
+        if recorder is None or jump.bag is None:
+            if apex is not None:
+                self.log_info(f"jump {jump.plan_id}: apex {apex.apex_height * 1e3:.2f} mm "
+                              f"({why}; not recorded)")
+            return
+        now_ns = time.time_ns()
+        if apex is not None:
+            recorder.record(topics.APEX_TOPIC, serialize_message(apex), now_ns)
+        if jump.result is not None:
+            recorder.record(topics.EXECUTE_JUMP_RESULT_TOPIC, serialize_message(jump.result),
+                            now_ns + 1)
+        counts = recorder.counts()
+        path = recorder.finish()
+        if path is None:
+            self.get_logger().error(f"jump {jump.plan_id}: the bag {jump.bag} could not be "
+                                    f"finished: {recorder.last_error}")
+            return
+        apex_text = "no apex" if apex is None else f"apex {apex.apex_height * 1e3:.2f} mm"
+        self.log_info(f"jump {jump.plan_id}: {apex_text}; bag {path} ({sum(counts.values())} "
+                      f"messages; {why})")
+        if self.context.ok():
+            self._bag_pub.publish(String(data=str(path)))
+
+    # -- shutdown ------------------------------------------------------------------
+    def stop(self) -> None:
+        """Finish the jump in progress (SIGINT / SIGTERM): its bag is closed whole."""
+        with self._lock:
+            if self._jump is not None:
+                self._finish("the observer is stopping")
+            if self._recorder is not None:
+                self._recorder.finish()
+
+
+def _increasing(t: np.ndarray) -> np.ndarray:
+    """Keep each sample only when it is later than every sample kept before it."""
+    keep = np.zeros(t.size, dtype=bool)
+    latest = -np.inf
+    for i, value in enumerate(t):
+        if value > latest:
+            keep[i], latest = True, value
+    return keep
+
+
+def _directory_problem(path: Path) -> str:
+    """Why bags cannot be written under ``path`` (empty: they can, as far as we can tell)."""
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            return "no existing parent directory"
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{probe} is not a directory"
+    if not os.access(probe, os.W_OK | os.X_OK):
+        return f"{probe} is not writable"
+    return ""
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point ``observer_node``; returns the exit code."""
+    return run_node(lambda argv: ObserverNode(argv=argv), NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

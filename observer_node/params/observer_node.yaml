@@ -1,0 +1,1 @@
+../../params/observer_node.yaml

@@ -1,0 +1,165 @@
+"""The observer node in this process, over real DDS, following a real sim jump.
+
+An executor node (sim rig, not paced on the wall clock, camera noise 0.5 px,
+0.1 s of pre-trigger frames) and an observer node on one isolated Context; the
+plan (the core planner's 60 mm on poppy seeds) is latched on /jump_plan as the
+planner does and sent as a goal by ExecuteJumpClient. The bag is read back with
+rosbags (bags.reader) and, independently, with mcap + mcap-ros2-support.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("terrain_msgs.action")
+
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from terrain_msgs.msg import ApexObservation, JumpPlan  # noqa: E402
+
+from terrain_jump import topics  # noqa: E402
+from terrain_jump.bags.reader import bag_info, read_messages  # noqa: E402
+from terrain_jump.params import load_model_params  # noqa: E402
+from terrain_jump.plan import Plan  # noqa: E402
+from terrain_jump.planning.planner import plan_jump  # noqa: E402
+from terrain_jump.ros import conversions  # noqa: E402
+from terrain_jump.ros.clients import ExecuteJumpClient  # noqa: E402
+from terrain_jump.ros.qos import qos_profile  # noqa: E402
+
+executor_node = pytest.importorskip("executor_node.executor_node")
+observer_node = pytest.importorskip("observer_node.observer_node")
+
+pytestmark = pytest.mark.ros
+
+WAIT_S = 60.0
+#: The rod's apex against the plan's prediction on a matched rig (a fit over 1000 Hz
+#: samples of 0.1 mm pixels; the rod is not exactly ballistic at the top).
+APEX_TOL_M = 0.003
+
+
+@pytest.fixture(scope="module")
+def plan() -> Plan:
+    outcome = plan_jump(load_model_params("poppy_seeds"), 0.06, time_limit_s=30.0)
+    assert outcome.plan is not None, outcome.message
+    return outcome.plan
+
+
+class Bench:
+    """Executor + observer on one Context, a latched /jump_plan publisher, a client."""
+
+    def __init__(self, ctx: Any, spin: Any, bag_dir: Path) -> None:
+        self.executor_node = executor_node.ExecutorNode(
+            context=ctx, argv=[], parameter_overrides=[
+                Parameter("sim.realtime", value=False),
+                Parameter("sim.camera_noise_px", value=0.5),
+                Parameter("sim.camera_pretrigger_s", value=0.1)])
+        self.observer = observer_node.ObserverNode(
+            context=ctx, argv=[], parameter_overrides=[
+                Parameter("bag_dir", value=str(bag_dir)),
+                Parameter("end_linger_s", value=0.3)])
+        self.apexes: list[Any] = []
+        self.bags: list[str] = []
+        self.observer.create_subscription(ApexObservation, topics.APEX_TOPIC,
+                                          self.apexes.append, qos_profile(topics.APEX_QOS))
+        self.observer.create_subscription(String, topics.JUMP_BAG_TOPIC,
+                                          lambda m: self.bags.append(m.data),
+                                          qos_profile(topics.JUMP_BAG_QOS))
+        self.plan_pub = self.observer.create_publisher(JumpPlan, topics.JUMP_PLAN_TOPIC,
+                                                       qos_profile(topics.JUMP_PLAN_QOS))
+        self.spinner = MultiThreadedExecutor(num_threads=4, context=ctx)
+        self.spinner.add_node(self.executor_node)
+        self.spinner.add_node(self.observer)
+        spin(self.spinner)
+        self.client = ExecuteJumpClient(node_name="observer_test_client")
+        self.client.wait_for_server(WAIT_S)
+
+    def jump(self, plan: Plan) -> Any:
+        msg = conversions.plan_to_msg(plan)
+        self.plan_pub.publish(msg)
+        time.sleep(0.3)  # the latched plan reaches the observer before the goal
+        out = self.client.execute(self.client.goal(msg), WAIT_S)
+        deadline = time.monotonic() + 20.0
+        while not self.bags and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return out
+
+    def close(self) -> None:
+        self.client.close()
+        self.observer.stop()
+        self.executor_node.stop()
+        self.observer.destroy_node()
+        self.executor_node.destroy_node()
+
+
+@pytest.fixture
+def bench(ros_context: Any, spin_in_thread: Any, tmp_path: Path) -> Iterator[Any]:
+    made: list[Bench] = []
+
+    def make(bag_dir: Path) -> Bench:
+        made.append(Bench(ros_context, spin_in_thread, bag_dir))
+        return made[-1]
+
+    yield make
+    for b in made:
+        b.close()
+
+
+def test_a_sim_jump_is_recorded_end_to_end_with_its_apex(bench: Any, plan: Plan,
+                                                          tmp_path: Path) -> None:
+    b = bench(tmp_path / "bags")
+    out = b.jump(plan)
+    assert out.success, out.result.message
+    assert len(b.bags) == 1, "no bag announced on /jump_bag"
+    bag = Path(b.bags[0])
+    assert bag.parent == tmp_path / "bags" and plan.id.split("_")[0][:8] in bag.name
+    # The apex on /apex matches the plan's prediction.
+    deadline = time.monotonic() + 5.0
+    while not b.apexes and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert b.apexes and b.apexes[0].plan_id == plan.id
+    assert abs(b.apexes[0].apex_height - plan.predicted_apex_height_m) < APEX_TOL_M
+    # Every topic is in the bag, and rosbags decodes every message.
+    info = bag_info(bag)
+    counts = {t.name: t.message_count for t in info.topics}
+    for name in (*topics.RECORDED_TOPICS, *topics.OBSERVER_EXTRA_TOPICS):
+        assert counts.get(name, 0) >= 1, (name, counts)
+    assert info.jump["plan_id"] == plan.id
+    assert abs(info.jump["observed_apex_height_m"] - plan.predicted_apex_height_m) < APEX_TOL_M
+    assert info.custom_data["parameters_yaml"] == plan.parameters_yaml
+    got = list(read_messages(bag))
+    result = next(m.message for m in got if m.topic == topics.EXECUTE_JUMP_RESULT_TOPIC)
+    assert result.plan_id == plan.id and result.status == "succeeded"
+    # The pre-roll: camera samples from before the start of motion are in it.
+    track = [m.message for m in got if m.topic == topics.ROD_TRACK_TOPIC]
+    assert min(min(m.time) for m in track if len(m.time)) < -0.05
+    # mcap's own reader decodes each message from the definitions the bag embeds.
+    with open(bag / info.files[0], "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        decoded = list(reader.iter_decoded_messages())
+    assert len(decoded) == info.message_count == len(got)
+    apex = next(obj for _, channel, _, obj in decoded if channel.topic == topics.APEX_TOPIC)
+    assert apex.apex_height == pytest.approx(b.apexes[0].apex_height)
+
+
+def test_a_bag_dir_that_cannot_be_written_is_reported_and_observing_goes_on(
+        bench: Any, plan: Plan) -> None:
+    # /sys refuses new directories even to root (chmod would not stop root).
+    b = bench(Path("/sys/terrain_jump_test_bags"))
+    out = b.jump(plan)
+    assert out.success, out.result.message  # the executor is not affected
+    deadline = time.monotonic() + 10.0
+    while not b.apexes and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert b.apexes and b.apexes[0].plan_id == plan.id
+    assert not b.bags
+    recorder = b.observer._recorder
+    assert recorder.errors >= 1 and "/sys/terrain_jump_test_bags" in recorder.last_error
