@@ -65,6 +65,8 @@ def start_suite(tmp: Path, planner_params: dict[str, object], *,
 
     override = tmp / "override.yaml"
     sections: dict[str, object] = {"planner_node": {"ros__parameters": dict(planner_params)}}
+    # The observer's bags stay in the test's directory, never in the user's home.
+    sections["observer_node"] = {"ros__parameters": {"bag_dir": str(tmp / "bags")}}
     if executor_params:
         sections["executor_node"] = {"ros__parameters": dict(executor_params)}
     override.write_text(yaml.safe_dump(sections), encoding="utf-8")
@@ -176,6 +178,33 @@ class ExecutorProcess(PlannerProcess):
             encoding="utf-8")
         ros_env = workspace.ros_environment(base=bare_env() | (env or {}))
         exe = launcher.find_executable("executor_node", "executor_node", ros_env)
+        self.log = tmp / f"{name}.log"
+        with self.log.open("w") as out:
+            self.proc = subprocess.Popen(
+                [str(exe), "--ros-args", "--params-file", str(self.params_file)],
+                stdout=out, stderr=subprocess.STDOUT, env=ros_env, text=True,
+            )
+
+
+class ObserverProcess(PlannerProcess):
+    """The real observer node as a process of its own (no launcher), logging to a file.
+
+    ``params``: its parameter overrides (``bag_dir`` defaults to ``tmp/bags``).
+    """
+
+    def __init__(self, tmp: Path, params: dict[str, object] | None = None, *,  # noqa: D107
+                 env: dict[str, str] | None = None, name: str = "observer") -> None:
+        import yaml
+
+        from terrain_jump.suite import launcher, workspace
+
+        values: dict[str, object] = {"bag_dir": str(tmp / "bags")}
+        values.update(params or {})
+        self.params_file = tmp / f"{name}.yaml"
+        self.params_file.write_text(
+            yaml.safe_dump({"observer_node": {"ros__parameters": values}}), encoding="utf-8")
+        ros_env = workspace.ros_environment(base=bare_env() | (env or {}))
+        exe = launcher.find_executable("observer_node", "observer_node", ros_env)
         self.log = tmp / f"{name}.log"
         with self.log.open("w") as out:
             self.proc = subprocess.Popen(

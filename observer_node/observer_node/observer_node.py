@@ -110,6 +110,7 @@ class ObserverNode(SuiteNode):
         self._params = p
         self._lock = threading.RLock()
         self._jump: _Jump | None = None
+        self._stopped = False  # set by stop(): callbacks still queued record nothing
         self._seen_goals: set[bytes] = set()
         self._plans: dict[str, JumpPlan] = {}
         self._track_frames = bool(p["track_frames"])
@@ -177,7 +178,7 @@ class ObserverNode(SuiteNode):
 
     # -- subscriptions -------------------------------------------------------------
     def _record(self, topic: str, raw: bytes) -> None:
-        if self._recorder is not None:
+        if self._recorder is not None and not self._stopped:
             self._recorder.record(topic, raw, time.time_ns())
 
     def _on_plan(self, raw: bytes) -> None:
@@ -191,6 +192,8 @@ class ObserverNode(SuiteNode):
     def _on_status(self, raw: bytes) -> None:
         msg = deserialize_message(raw, GoalStatusArray)
         with self._lock:
+            if self._stopped:
+                return
             self._record(topics.EXECUTE_JUMP_STATUS_TOPIC, raw)
             for status in msg.status_list:
                 gid = bytes(status.goal_info.goal_id.uuid)
@@ -214,6 +217,8 @@ class ObserverNode(SuiteNode):
         msg = deserialize_message(raw, msgtype)
         plan_id = str(msg.plan_id)
         with self._lock:
+            if self._stopped:
+                return
             jump = self._jump
             if plan_id:
                 if jump is None or (jump.plan_id and jump.plan_id != plan_id):
@@ -363,6 +368,7 @@ class ObserverNode(SuiteNode):
     def stop(self) -> None:
         """Finish the jump in progress (SIGINT / SIGTERM): its bag is closed whole."""
         with self._lock:
+            self._stopped = True
             if self._jump is not None:
                 self._finish("the observer is stopping")
             if self._recorder is not None:
