@@ -96,6 +96,11 @@ def test_jump_plans_and_executes_on_the_sim_rig(suite: Suite) -> None:
     # The sim camera saw the ball rise by about the planned height (matched rig).
     assert s["hop_height_m"] == pytest.approx(s["predicted_apex_height_m"], rel=0.15)
     assert s["camera_samples"] > 100
+    # The observer (in the sim profile) fitted the apex and recorded the jump's bag.
+    assert s["observed_apex_height_m"] == pytest.approx(s["predicted_apex_height_m"],
+                                                        abs=0.003), s
+    assert s["bag"] and Path(s["bag"]).parent == suite.logs.parent / "bags"
+    assert (Path(s["bag"]) / "metadata.yaml").is_file()
     assert s["missed_segments"] == 0 and s["buffer_depth"] == 32
     assert "[jump]" in result.stderr  # progress, on stderr beside --json
     assert f"{s['plan_id']}: succeeded: jump done" in suite.node_log("executor_node")

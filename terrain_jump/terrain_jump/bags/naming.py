@@ -62,3 +62,13 @@ def parse_bag_name(name: str) -> BagName:
         raise BagError(f"{name!r} is not a jump bag name (<time>_<plan>_<terrain>_<mm>mm)")
     start = datetime.strptime(match.group(1), _TIME_FORMAT).replace(tzinfo=UTC)
     return BagName(start, match.group(2), match.group(3), float(match.group(4)) / 1e3)
+
+
+def bag_name_matches_plan(path: str, plan_id: str) -> bool:
+    """True when the bag at ``path`` (its last component) was named for ``plan_id``."""
+    name = path.rstrip("/").rsplit("/", 1)[-1]
+    try:
+        parsed = parse_bag_name(name)
+        return bool(plan_id) and parsed.plan_id == _safe(plan_id, "plan id")
+    except BagError:
+        return False

@@ -6,7 +6,9 @@ Asks ``/plan_jump`` (``terrain_msgs/srv/PlanJump``) for the plan, sends it to
 ``/execute_jump`` (``terrain_msgs/action/ExecuteJump``), shows the action's
 feedback while the jump runs, and prints what happened: the executor's
 status and message, the streaming figures, and how high the ball rose as the
-rig's camera reported it on ``/rod_track`` (the ``sim`` rig is its own camera).
+rig's camera reported it on ``/rod_track`` (the ``sim`` rig is its own camera);
+with an observer running, also its apex fit (``/apex``) and the path of the
+jump's bag (``/jump_bag``): ``observed_apex_height_m`` and ``bag`` in --json.
 
 Exit codes: 0 executed (or, --dry-run, every check passed); 1 the planner or
 the executor refused or failed (the message says why); 2 bad input, or no
@@ -129,6 +131,10 @@ def summary_of(plan: Any, target_m: float, plan_message: str, outcome: Any) -> d
             "buffer_depth": r.buffer_depth, "max_lateness_s": r.max_lateness,
             "lateness_p99_s": r.lateness_p99, "duration_s": r.duration,
             "round_trip_s": outcome.round_trip_s, "feedback_messages": outcome.feedback_count,
+            # The observer's: its apex fit on the camera's track, and the jump's bag.
+            "observed_apex_height_m": (None if outcome.observed_apex is None
+                                       else float(outcome.observed_apex.apex_height)),
+            "bag": outcome.bag or None,
         })
     return s
 
@@ -155,6 +161,11 @@ def format_summary(s: dict[str, Any]) -> str:
                 f"  lateness       max {s['max_lateness_s'] * 1e3:.2f} ms, p99 "
                 f"{s['lateness_p99_s'] * 1e3:.2f} ms; streaming {s['duration_s']:.2f} s",
             ]
+        if s.get("observed_apex_height_m") is not None:
+            lines.append(f"  observed apex  {s['observed_apex_height_m'] * 1e3:.2f} mm "
+                         f"(the observer's fit on {topics.APEX_TOPIC})")
+        if s.get("bag"):
+            lines.append(f"  bag            {s['bag']}")
         if s["status"] == "rejected" and "made for" in s["message"]:
             lines.append("  (--allow-other-rig executes a plan made for another terrain or "
                          "parameter set)")

@@ -27,8 +27,9 @@ from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
 from terrain_msgs.action import ExecuteJump
-from terrain_msgs.msg import JumpPlan, RodTrackBatch
+from terrain_msgs.msg import ApexObservation, JumpPlan, RodTrackBatch
 from terrain_msgs.srv import PlanJump
 
 from terrain_jump import topics
@@ -259,6 +260,8 @@ class ExecuteOutcome:
     rod_time_s: list[float]  # /rod_track samples of this plan [s since the start of motion]
     rod_height_m: list[float]  # [m] above the rest height
     feedback_count: int = 0
+    observed_apex: Any = None  # the observer's ApexObservation of this plan (None: none seen)
+    bag: str = ""  # the observer's bag of this jump ("": none announced)
 
     @property
     def success(self) -> bool:
@@ -304,6 +307,17 @@ class ExecuteJumpClient:
         self._track_sub = self._node.create_subscription(
             RodTrackBatch, topics.ROD_TRACK_TOPIC, self._tracks.append,
             qos_profile(topics.ROD_TRACK_QOS),
+        )
+        # The observer's apex and bag of each jump (when an observer runs).
+        self._apexes: list[Any] = []
+        self._bags: list[str] = []
+        self._apex_sub = self._node.create_subscription(
+            ApexObservation, topics.APEX_TOPIC, self._apexes.append,
+            qos_profile(topics.APEX_QOS),
+        )
+        self._bag_sub = self._node.create_subscription(
+            String, topics.JUMP_BAG_TOPIC, lambda msg: self._bags.append(str(msg.data)),
+            qos_profile(topics.JUMP_BAG_QOS),
         )
 
     def __enter__(self) -> ExecuteJumpClient:
@@ -382,6 +396,7 @@ class ExecuteJumpClient:
         on_feedback: Callable[[Any], None] | None = None,
         should_stop: Callable[[], bool] | None = None,
         cancel_after_s: float | None = None,
+        observer_wait_s: float = 5.0,
     ) -> ExecuteOutcome:
         """Send a goal and wait for its result (NoServiceError on time-out or when the
         server vanishes). KeyboardInterrupt or ``cancel_after_s`` (since acceptance)
@@ -396,6 +411,7 @@ class ExecuteJumpClient:
         start = time.perf_counter()
         deadline = time.monotonic() + timeout_s
         del self._tracks[:]
+        del self._apexes[:], self._bags[:]
         send = self._client.send_goal_async(goal, feedback_callback=feedback)
         self._gone_since = None
         while not send.done():
@@ -426,6 +442,8 @@ class ExecuteJumpClient:
         while time.monotonic() < settle:
             self._executor.spin_once(timeout_sec=0.05)
         plan_id = str(outcome.result.plan_id)
+        apex, bag = self._observed(plan_id, observer_wait_s if outcome.result.samples_sent
+                                   else 0.0)
         times: list[float] = []
         heights: list[float] = []
         for batch in self._tracks:
@@ -433,7 +451,23 @@ class ExecuteJumpClient:
                 times.extend(float(t) for t in batch.time)
                 heights.extend(float(h) for h in batch.rod_height)
         return ExecuteOutcome(outcome.result, int(outcome.status), elapsed, times, heights,
-                              feedbacks[0])
+                              feedbacks[0], apex, bag)
+
+    def _observed(self, plan_id: str, wait_s: float) -> tuple[Any, str]:
+        """The observer's /apex and /jump_bag of ``plan_id``, waiting up to ``wait_s`` when
+        an observer publishes them (no observer: (None, "") at once)."""
+        from terrain_jump.bags.naming import bag_name_matches_plan
+
+        deadline = time.monotonic() + wait_s
+        while True:
+            apex = next((a for a in reversed(self._apexes) if a.plan_id == plan_id), None)
+            bag = next((b for b in reversed(self._bags)
+                        if bag_name_matches_plan(b, plan_id)), "")
+            observer = (self._apex_sub.get_publisher_count() > 0
+                        or self._bag_sub.get_publisher_count() > 0)
+            if (apex is not None and bag) or not observer or time.monotonic() >= deadline:
+                return apex, bag
+            self._executor.spin_once(timeout_sec=0.05)
 
     def close(self) -> None:
         """Destroy the client node and shut its context down."""
