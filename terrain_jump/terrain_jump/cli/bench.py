@@ -19,7 +19,7 @@ from terrain_jump.planning.request import NODES_PER_PHASE_RANGE
 
 
 def add_parser(subparsers: Any) -> None:
-    """Register ``bench plan`` and ``bench stream``."""
+    """Register ``bench plan``, ``bench observe`` and ``bench stream``."""
     bench = subparsers.add_parser(
         "bench", help="benchmarks (planner speed and objectives)",
         description="Benchmarks. Times are medians over repeats on this machine; compare "
@@ -51,6 +51,20 @@ def add_parser(subparsers: Any) -> None:
                       help="directory with robot.yaml and terrains/")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
     plan.set_defaults(func=run_bench_plan)
+    observe = sub.add_parser(
+        "observe", help="the observer: tracker frames/s (numpy vs OpenCV), recording msg/s",
+        description="The built-in white-ball tracker and an OpenCV implementation of it on "
+        "the same rendered mono8 frames (one core), and the bag writer taking a jump's "
+        "stream (3 kHz actuator batches, 1000 Hz tracking and frames) as fast as it can: "
+        "rates and headroom over what a jump needs.")
+    observe.add_argument("--frames", type=int_in_range(10, 1_000_000), default=2000,
+                         help="frames per tracker (default 2000)")
+    observe.add_argument("--rows", type=int_in_range(16, 4096), default=64)
+    observe.add_argument("--columns", type=int_in_range(16, 4096), default=512)
+    observe.add_argument("--stream-s", type=positive_float, default=2.0, metavar="S",
+                         help="seconds of a jump's stream to record (default 2)")
+    observe.add_argument("--json", action="store_true", help="print one JSON object")
+    observe.set_defaults(func=run_bench_observe)
     stream = sub.add_parser(
         "stream", help="segment streaming on a real-time rig while the planner solves cold",
         description="Streams a whole jump (planned first) through the executor on a "
@@ -76,6 +90,36 @@ def add_parser(subparsers: Any) -> None:
     stream.set_defaults(func=run_bench_stream)
     bench.set_defaults(func=lambda args: report_error(
         "terrain-jump bench", "give a BENCHMARK: plan or stream (`terrain-jump bench --help`)"))
+
+
+def run_bench_observe(args: argparse.Namespace) -> int:
+    """The observer's benchmark: tracker frames/s (numpy vs OpenCV) and bag recording."""
+    from terrain_jump.bags.bench import bench_recording
+    from terrain_jump.observation.bench import bench_trackers
+
+    tracker = bench_trackers(args.frames, (args.rows, args.columns))
+    recording = bench_recording(args.stream_s)
+    if args.json:
+        print(json.dumps({"tracker": tracker, "recording": recording}, indent=2))
+        return 0
+    camera_hz = 1000.0
+    rows = [
+        ("tracker numpy+scipy (observer)", f"{tracker['numpy_frames_per_s']:,.0f} frames/s",
+         f"{tracker['numpy_frames_per_s'] / camera_hz:.1f}x 1000 frames/s"),
+        ("tracker OpenCV (comparison)", f"{tracker['opencv_frames_per_s']:,.0f} frames/s",
+         f"{tracker['opencv_frames_per_s'] / camera_hz:.1f}x 1000 frames/s"),
+        ("recording a jump's stream + frames", f"{recording['messages_per_s']:,.0f} msg/s "
+         f"({recording['megabytes_per_s']:.0f} MB/s)",
+         f"{recording['headroom']:.1f}x the {recording['needed_messages_per_s']:,.0f} msg/s "
+         f"({recording['needed_megabytes_per_s']:.0f} MB/s) needed"),
+    ]
+    print(f"frames {args.rows} x {args.columns} mono8, {args.frames} per tracker; "
+          f"centres agree within {tracker['max_centre_difference_px']:.3f} px")
+    width = max(len(r[0]) for r in rows)
+    print(f"{'benchmark':<{width}}  {'rate':<28}  headroom")
+    for name, rate, headroom in rows:
+        print(f"{name:<{width}}  {rate:<28}  {headroom}")
+    return 0
 
 
 def run_bench_plan(args: argparse.Namespace) -> int:

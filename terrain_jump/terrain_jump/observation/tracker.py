@@ -9,9 +9,11 @@ level minus the local background (the median of the box's border). Pixel
 (r, c) covers [r - 1/2, r + 1/2] x [c - 1/2, c + 1/2]: its centre is (r, c).
 Height: ``(zero_height_row - row) * metres_per_pixel`` (rows grow downwards).
 
-numpy + scipy.ndimage, not OpenCV: OpenCV is not in the pinned environment,
-and the work per frame is one comparison over the frame and a labelling of
-the small crop that holds the bright pixels: 0.1 to 0.3 ms per frame.
+numpy + scipy.ndimage, not OpenCV: measured against an OpenCV implementation
+of the same steps (``observation.bench``, ``terrain-jump bench observe``) it is
+about twice as fast on 64 x 512 frames, because the work per frame is one
+comparison over the frame and a labelling of the small crop that holds the
+bright pixels (OpenCV labels the whole frame): 0.1 to 0.3 ms per frame.
 ``bench_tracker()`` measures it on rendered frames (ball of radius 6 px, noise
 2 grey levels), one core of this 2-core machine shared with other jobs:
 512 x 64 mono8 (512 rows, the vertical axis of the jump; 64 columns) 8 000 to
