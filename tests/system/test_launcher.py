@@ -52,10 +52,10 @@ def write_params(path: Path, name: str, **params: object) -> Path:
 # --- profiles and the launch file (no processes) -------------------------------
 
 
-def test_sim_is_the_default_profile_and_lists_the_planner_and_the_executor() -> None:
+def test_sim_is_the_default_profile_and_lists_the_three_nodes() -> None:
     profile = get_profile(profiles.DEFAULT_PROFILE)
     assert profile.name == "sim"
-    assert [n.name for n in profile.nodes] == ["planner_node", "executor_node"]
+    assert [n.name for n in profile.nodes] == ["planner_node", "executor_node", "observer_node"]
     for node in profile.nodes:
         assert (REPO / "params" / node.params_file).is_file()
 
