@@ -17,6 +17,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>terrain_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <!-- Also needs the terrain_jump core library (pip-installed into the same
        Python as rclpy; see the repository README). -->
 

@@ -31,6 +31,15 @@ executor_node:
     state_batch_rate_hz: 50.0
     # [-] a batch is published early when it holds this many samples. Range 1..100000.
     state_batch_max_samples: 2000
+    # true: also publish a rendered frame of the ball (sensor_msgs/Image mono8 on
+    # /camera/image_raw) per camera sample, for the observer's image path
+    # (observer_node track_frames). Frame size [px], scale [m/px], and the row of
+    # the ball's centre at its rest height (rows grow downwards). Read-only.
+    camera_frames: false
+    camera_frame_rows: 512
+    camera_frame_columns: 64
+    camera_frame_metres_per_pixel: 0.0002
+    camera_frame_zero_row: 360.0
     # The sim plugin's own parameters (terrain_jump.hardware.sim.SimRig.PARAMETERS;
     # the rest keep their defaults): the simulated amplifier and the rig's camera.
     sim:

@@ -38,5 +38,5 @@ observer_node:
     # Frames path calibration: [m] per pixel at the ball, and the image row of the
     # ball's centre at zero height (rows grow downwards); grey-level threshold.
     metres_per_pixel: 0.0001
-    zero_height_row: 400.0
+    zero_height_row: 360.0
     threshold: 128

@@ -129,6 +129,9 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
         self._track_pub = self.create_publisher(
             RodTrackBatch, topics.ROD_TRACK_TOPIC, qos_profile(topics.ROD_TRACK_QOS)
         )
+        self._frames: _Frames | None = None
+        if self.get_parameter("camera_frames").value:
+            self._frames = _Frames(self)
         self._plan_sub = self.create_subscription(
             JumpPlan, topics.JUMP_PLAN_TOPIC, self._on_jump_plan,
             qos_profile(topics.JUMP_PLAN_QOS),
@@ -406,6 +409,8 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
                 samples = camera.take_camera_samples()
                 if len(samples.time_s):
                     self._track_pub.publish(conversions.rod_track_batch(samples, plan_id, start))
+                    if self._frames is not None:
+                        self._frames.publish(samples, start)
 
     def _recover(self, reason: str) -> None:
         """After an internal error: deactivate and activate the hardware again, so the next
@@ -445,6 +450,39 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
                 component.shutdown()
             except Exception as exc:  # the process ends anyway
                 self.log_info(f"hardware shutdown: {type(exc).__name__}: {exc}")
+
+
+class _Frames:
+    """Rendered camera frames of the ball from the camera's samples (``camera_frames``):
+    the sim rig's picture for the observer's image path. Stamps: the batches' clock
+    (the jump's start + the sample's time)."""
+
+    def __init__(self, node: ExecutorNode) -> None:
+        from sensor_msgs.msg import Image
+
+        from terrain_jump.observation.tracker import BallFrameRenderer
+
+        def value(name: str) -> Any:
+            return node.get_parameter(name).value
+
+        self._image = Image
+        self._shape = (int(value("camera_frame_rows")), int(value("camera_frame_columns")))
+        self._mpp = float(value("camera_frame_metres_per_pixel"))
+        self._zero_row = float(value("camera_frame_zero_row"))
+        self._renderer = BallFrameRenderer(self._shape, radius_px=6.0)
+        self._pub = node.create_publisher(Image, topics.CAMERA_IMAGE_TOPIC,
+                                          qos_profile(topics.CAMERA_IMAGE_QOS))
+
+    def publish(self, samples: Any, start_unix_s: float) -> None:
+        rows, cols = self._shape
+        for t_s, h_m in zip(samples.time_s, samples.rod_height_m, strict=True):
+            frame = self._renderer.render(self._zero_row - float(h_m) / self._mpp, cols / 2.0)
+            msg = self._image()
+            msg.header.stamp = conversions.unix_to_time(max(start_unix_s + float(t_s), 0.0))
+            msg.header.frame_id = "camera"
+            msg.height, msg.width, msg.encoding, msg.step = rows, cols, "mono8", cols
+            msg.data = frame.tobytes()
+            self._pub.publish(msg)
 
 
 def main(args: list[str] | None = None) -> int:

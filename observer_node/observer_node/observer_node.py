@@ -43,6 +43,7 @@ Parameters: params/observer_node.yaml and
 
 from __future__ import annotations
 
+import collections
 import json
 import os
 import sys
@@ -76,6 +77,8 @@ DEFAULT_BAG_DIR = "~/terrain_jump_bags"
 RESULT_WAIT_S = 2.0
 #: Plans remembered by id (for the bag's name and metadata).
 PLANS_KEPT = 20
+#: Frames' heights kept for the image path (a minute at 1000 frames/s).
+FRAMES_KEPT = 60_000
 _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING)
 _TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
 
@@ -94,8 +97,7 @@ class _Jump:
     result_done: bool = False
     track_t: list[np.ndarray] = field(default_factory=list)
     track_h: list[np.ndarray] = field(default_factory=list)
-    frame_t: list[float] = field(default_factory=list)
-    frame_h: list[float] = field(default_factory=list)
+    created_unix_s: float = field(default_factory=time.time)
 
 
 class ObserverNode(SuiteNode):
@@ -116,6 +118,10 @@ class ObserverNode(SuiteNode):
         self._track_frames = bool(p["track_frames"])
         self._image_topic = str(p["image_topic"]).strip() or topics.CAMERA_IMAGE_TOPIC
         self._tracker: BallTracker | None = None
+        # (camera stamp [s], height [m]) of recent frames: a jump takes those from its
+        # pre-roll on, whichever topic's first message started it.
+        self._frame_track: collections.deque[tuple[float, float]] = collections.deque(
+            maxlen=FRAMES_KEPT)
         if self._track_frames:
             try:
                 self._tracker = BallTracker(metres_per_pixel=float(p["metres_per_pixel"]),
@@ -239,13 +245,12 @@ class ObserverNode(SuiteNode):
         msg = deserialize_message(raw, Image)
         with self._lock:
             self._record(self._image_topic, raw)
-            jump = self._jump
             assert self._tracker is not None
             found = self._tracker.track_image(msg.height, msg.width, msg.encoding, msg.step,
                                               bytes(msg.data))
-            if jump is not None and found is not None:
-                jump.frame_t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
-                jump.frame_h.append(found.height_m)
+            if found is not None:
+                self._frame_track.append(
+                    (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, found.height_m))
 
     # -- a jump's bag --------------------------------------------------------------
     def _open_bag(self, jump: _Jump) -> None:
@@ -304,7 +309,10 @@ class ObserverNode(SuiteNode):
         top = float(self.get_parameter("apex_top_fraction").value)
         fit_g = bool(self.get_parameter("apex_fit_gravity").value)
         if self._track_frames:
-            t, h = np.asarray(jump.frame_t), np.asarray(jump.frame_h)
+            since = jump.created_unix_s - float(self._params["preroll_s"])
+            pairs = [(t_s, h_m) for t_s, h_m in self._frame_track if t_s >= since]
+            t = np.asarray([p[0] for p in pairs], dtype=float)
+            h = np.asarray([p[1] for p in pairs], dtype=float)
         else:
             t = np.concatenate(jump.track_t) if jump.track_t else np.zeros(0)
             h = np.concatenate(jump.track_h) if jump.track_h else np.zeros(0)

@@ -129,6 +129,43 @@ EXECUTOR_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
         "[-] Largest batch: a batch is published early when it holds this many samples.",
         int_range=(1, 100_000),
     ),
+    ParameterSpec(
+        "camera_frames",
+        False,
+        "true: also publish a rendered camera frame of the ball (sensor_msgs/Image mono8 "
+        "on /camera/image_raw) for each camera sample of the plugin, for the observer's "
+        "image path (track_frames).",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "camera_frame_rows",
+        512,
+        "[px] rows of a rendered frame (the vertical axis of the jump).",
+        read_only=True,
+        int_range=(16, 4096),
+    ),
+    ParameterSpec(
+        "camera_frame_columns",
+        64,
+        "[px] columns of a rendered frame.",
+        read_only=True,
+        int_range=(16, 4096),
+    ),
+    ParameterSpec(
+        "camera_frame_metres_per_pixel",
+        2e-4,
+        "[m] scale of the rendered frames at the ball.",
+        read_only=True,
+        float_range=(1e-7, 0.1),
+    ),
+    ParameterSpec(
+        "camera_frame_zero_row",
+        360.0,
+        "[px] row of the ball's centre at its rest height in the rendered frames (rows "
+        "grow downwards; 360 of 512 at 0.2 mm/px: 30 mm below rest to 70 mm above).",
+        read_only=True,
+        float_range=(-1e6, 1e6),
+    ),
 ))
 
 
@@ -212,7 +249,7 @@ OBSERVER_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
     ),
     ParameterSpec(
         "zero_height_row",
-        400.0,
+        360.0,
         "[px] image row of the ball's centre at zero height; rows grow downwards "
         "(frames path).",
         float_range=(-1e6, 1e6),
