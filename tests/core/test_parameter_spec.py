@@ -155,6 +155,19 @@ def test_the_repository_executor_params_file_matches_the_table() -> None:
     assert values["plugin"] == "sim" and values["sim"]["servo_rate_hz"] == 3000
 
 
+def test_the_repository_observer_params_file_holds_every_parameter_at_its_default() -> None:
+    import yaml
+
+    from terrain_jump.ros.parameters import OBSERVER_PARAMETERS
+
+    repo = Path(__file__).resolve().parents[2]
+    path = repo / "params/observer_node.yaml"
+    launcher.check_params_file(path, ["observer_node"], NODE_PARAMETERS)
+    values = yaml.safe_load(path.read_text(encoding="utf-8"))["observer_node"]["ros__parameters"]
+    assert values == {spec.name: spec.default for spec in OBSERVER_PARAMETERS}
+    assert (repo / "observer_node/params/observer_node.yaml").resolve() == path.resolve()
+
+
 @pytest.mark.parametrize(
     ("body", "expected"),
     [
