@@ -9,6 +9,8 @@ rosbags (bags.reader) and, independently, with mcap + mcap-ros2-support.
 
 from __future__ import annotations
 
+import json
+import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,6 +28,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from terrain_msgs.msg import ApexObservation, JumpPlan  # noqa: E402
 
+from suite_support import TERRAIN_JUMP, bare_env  # noqa: E402
 from terrain_jump import topics  # noqa: E402
 from terrain_jump.bags.reader import bag_info, read_messages  # noqa: E402
 from terrain_jump.params import load_model_params  # noqa: E402
@@ -65,7 +68,8 @@ class Bench:
         self.observer = observer_node.ObserverNode(
             context=ctx, argv=[], parameter_overrides=[
                 Parameter("bag_dir", value=str(bag_dir)),
-                Parameter("end_linger_s", value=0.3)])
+                Parameter("end_linger_s", value=0.3),
+                Parameter("idle_timeout_s", value=1.0)])
         self.apexes: list[Any] = []
         self.bags: list[str] = []
         self.observer.create_subscription(ApexObservation, topics.APEX_TOPIC,
@@ -148,6 +152,22 @@ def test_a_sim_jump_is_recorded_end_to_end_with_its_apex(bench: Any, plan: Plan,
     assert len(decoded) == info.message_count == len(got)
     apex = next(obj for _, channel, _, obj in decoded if channel.topic == topics.APEX_TOPIC)
     assert apex.apex_height == pytest.approx(b.apexes[0].apex_height)
+
+    # `terrain-jump bag play` drives the same observer from the bag: the same apex again,
+    # in a second bag.
+    del b.apexes[:], b.bags[:]
+    played = subprocess.run([str(TERRAIN_JUMP), "bag", "play", str(bag), "--json"],
+                            capture_output=True, text=True, env=bare_env(), timeout=120)
+    assert played.returncode == 0, played.stderr
+    report = json.loads(played.stdout)
+    assert report["published"][topics.ROD_TRACK_TOPIC] == counts[topics.ROD_TRACK_TOPIC]
+    deadline = time.monotonic() + 20.0
+    while not b.bags and time.monotonic() < deadline:
+        time.sleep(0.05)
+    replayed = [a for a in b.apexes if a.plan_id == plan.id]
+    assert replayed, "no apex from the replay"
+    assert replayed[0].apex_height == pytest.approx(apex.apex_height, abs=1e-6)
+    assert b.bags and Path(b.bags[0]) != bag
 
 
 def test_a_bag_dir_that_cannot_be_written_is_reported_and_observing_goes_on(

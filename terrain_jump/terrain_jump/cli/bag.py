@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any
 
 from terrain_jump.bags.errors import BagError
 from terrain_jump.bags.reader import bag_info, format_info
 from terrain_jump.bags.repair import repair_bag
-from terrain_jump.cli.exits import EXIT_OK, EXIT_USAGE, report_error
+from terrain_jump.cli.args import positive_float
+from terrain_jump.cli.exits import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, report_error
 
 PROG = "terrain-jump bag"
 
@@ -45,8 +47,23 @@ def add_parser(subparsers: Any) -> None:
     repair.add_argument("bag", metavar="BAG", help="the bag directory")
     repair.add_argument("--json", action="store_true", help="one JSON object on stdout")
     repair.set_defaults(func=run_repair)
+    play = sub.add_parser(
+        "play", help="republish a bag with its recorded timing and QoS (as ros2 bag play)",
+        description="Republish every message (or those of --topics) with the recorded "
+        "timing scaled by --rate and the QoS the recorded publishers offered, on this "
+        "shell's ROS_DOMAIN_ID, so the observer and any other node can be driven from a bag. "
+        "Ctrl-C stops.")
+    play.add_argument("bag", metavar="BAG", help="the bag directory")
+    play.add_argument("--rate", type=positive_float, default=1.0, metavar="R",
+                      help="playback speed factor (default 1)")
+    play.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
+    play.add_argument("--loop", action="store_true", help="play again and again")
+    play.add_argument("--start-offset", type=non_negative_float, default=0.0, metavar="S",
+                      help="skip the bag's first S seconds")
+    play.add_argument("--json", action="store_true", help="one JSON object on stdout at the end")
+    play.set_defaults(func=run_play)
     bag.set_defaults(func=lambda args: report_error(
-        PROG, "give an ACTION: info or repair (`terrain-jump bag --help`)"))
+        PROG, "give an ACTION: info, repair or play (`terrain-jump bag --help`)"))
 
 
 def run_info(args: argparse.Namespace) -> int:
@@ -77,4 +94,47 @@ def run_repair(args: argparse.Namespace) -> int:
         per_topic = ", ".join(f"{t} {n}" for t, n in sorted(result.counts.items()))
         print(f"{result.path}: recovered {result.messages_recovered} messages ({per_topic}); "
               f"the damaged file is kept as {result.damaged_file}")
+    return EXIT_OK
+
+
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value >= 0.0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def run_play(args: argparse.Namespace) -> int:
+    """Republish a bag on the running ROS graph."""
+    from terrain_jump.suite import workspace
+
+    try:
+        bag_info(args.bag)  # bad input first, before any ROS set-up
+        workspace.ensure_ros_environment()  # re-executes this process when needed
+    except BagError as exc:
+        return report_error(f"{PROG} play", str(exc), EXIT_USAGE)
+    except workspace.WorkspaceNotBuiltError as exc:
+        return report_error(f"{PROG} play", str(exc), EXIT_USAGE)
+    from terrain_jump.ros.player import play_bag
+
+    try:
+        result = play_bag(args.bag, rate=args.rate, topic_names=args.topics,
+                          start_offset_s=args.start_offset, loop=args.loop)
+    except BagError as exc:
+        return report_error(f"{PROG} play", str(exc), EXIT_USAGE)
+    except KeyboardInterrupt:
+        print(f"{PROG} play: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if args.json:
+        print(json.dumps({"bag": args.bag, "published": result.published,
+                          "skipped": result.skipped, "loops": result.loops}, indent=2))
+    else:
+        total = sum(result.published.values())
+        print(f"{args.bag}: published {total} messages on {len(result.published)} topics")
+        for topic, why in result.skipped.items():
+            print(f"  skipped {topic}: {why}")
     return EXIT_OK
