@@ -66,7 +66,8 @@ def qos_from_bag(profiles: Sequence[dict[str, Any]]) -> QoSProfile:
                      else ReliabilityPolicy.RELIABLE),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL
                     if durability in ("transient_local", "1") else DurabilityPolicy.VOLATILE),
-        history=HistoryPolicy.KEEP_ALL if history in ("keep_all", "2") else HistoryPolicy.KEEP_LAST,
+        history=(HistoryPolicy.KEEP_ALL if history in ("keep_all", "2")
+                 else HistoryPolicy.KEEP_LAST),
         depth=max(depth, 1))
 
 
