@@ -8,8 +8,9 @@ order, a repeated batch) are skipped and counted.
 
 from __future__ import annotations
 
+import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ class JumpReport:
     apex: ApexObservation  # re-detected from the raw tracking
     track_samples: int
     samples_out_of_order: int
+    series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  # for the plot
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -58,19 +60,41 @@ class JumpReport:
         }
 
 
-def report_jump_bag(bag: str | os.PathLike[str]) -> JumpReport:
-    """Re-detect the apex of a jump bag and put it beside what was recorded and planned."""
+def report_jump_bag(bag: str | os.PathLike[str], *, top_fraction: float | None = None,
+                    fit_gravity: bool | None = None) -> JumpReport:
+    """Re-detect the apex of a jump bag and put it beside what was recorded and planned.
+
+    The fit's ``top_fraction`` and ``fit_gravity`` default to the observer's that
+    recorded the bag (its parameters in the metadata's custom_data), else to
+    ``detect_apex``'s own defaults.
+    """
     path = Path(bag)
     info = bag_info(path)
+    try:
+        observer = json.loads(info.custom_data.get("observer_parameters", "{}"))
+    except ValueError:
+        observer = {}
+    fit: dict[str, Any] = {}
+    top = top_fraction if top_fraction is not None else observer.get("apex_top_fraction")
+    if isinstance(top, (int, float)):
+        fit["top_fraction"] = float(top)
+    gravity = fit_gravity if fit_gravity is not None else observer.get("apex_fit_gravity")
+    if isinstance(gravity, bool):
+        fit["fit_gravity"] = gravity
     require_topics(info, [topics.ROD_TRACK_TOPIC])
     times: list[np.ndarray] = []
     heights: list[np.ndarray] = []
     plan: Any = None
     apex_msg: Any = None
+    actuator: dict[str, list[np.ndarray]] = {"time": [], "z_d": [], "actuator_position": []}
     wanted = [t.name for t in info.topics if t.message_count and t.name in (
-        topics.ROD_TRACK_TOPIC, topics.JUMP_PLAN_TOPIC, topics.APEX_TOPIC)]
+        topics.ROD_TRACK_TOPIC, topics.JUMP_PLAN_TOPIC, topics.APEX_TOPIC,
+        topics.ACTUATOR_STATE_TOPIC)]
     for item in read_messages(path, wanted):
-        if item.topic == topics.ROD_TRACK_TOPIC:
+        if item.topic == topics.ACTUATOR_STATE_TOPIC:
+            for key, values in actuator.items():
+                values.append(np.asarray(getattr(item.message, key), dtype=float))
+        elif item.topic == topics.ROD_TRACK_TOPIC:
             times.append(np.asarray(item.message.time, dtype=float))
             heights.append(np.asarray(item.message.rod_height, dtype=float))
         elif item.topic == topics.JUMP_PLAN_TOPIC:
@@ -86,7 +110,7 @@ def report_jump_bag(bag: str | os.PathLike[str]) -> JumpReport:
         if value > latest:
             keep[i], latest = True, value
     plan_id = plan.id if plan is not None else (apex_msg.plan_id if apex_msg else "")
-    apex = detect_apex(t[keep], h[keep], plan_id=plan_id)
+    apex = detect_apex(t[keep], h[keep], plan_id=plan_id, **fit)
     return JumpReport(
         bag=path, plan_id=plan_id, terrain=plan.terrain if plan is not None else "",
         target_apex_height_m=float(plan.target_apex_height) if plan is not None else None,
@@ -94,4 +118,22 @@ def report_jump_bag(bag: str | os.PathLike[str]) -> JumpReport:
                                  else None),
         recorded_apex_height_m=float(apex_msg.apex_height) if apex_msg is not None else None,
         recorded_apex_time_s=float(apex_msg.apex_time) if apex_msg is not None else None,
-        apex=apex, track_samples=int(t.size), samples_out_of_order=int(t.size - keep.sum()))
+        apex=apex, track_samples=int(t.size), samples_out_of_order=int(t.size - keep.sum()),
+        series={"track_time_s": t[keep], "rod_height_m": h[keep],
+                **{f"actuator_{key}": np.concatenate(v) if v else np.zeros(0)
+                   for key, v in actuator.items()}})
+
+
+def plot_jump_report(report: JumpReport, path: str | os.PathLike[str]) -> Path:
+    """The report's figure: command and measured actuator, the rod's height and the apex."""
+    from terrain_jump.plots.jump import plot_recorded_jump
+
+    s = report.series
+    return plot_recorded_jump(
+        path, title=f"{report.plan_id or report.bag.name} on {report.terrain or '?'}",
+        actuator_time_s=s["actuator_time"], z_d_m=s["actuator_z_d"],
+        actuator_position_m=s["actuator_actuator_position"], track_time_s=s["track_time_s"],
+        rod_height_m=s["rod_height_m"], apex_time_s=report.apex.apex_time_s,
+        apex_height_m=report.apex.apex_height_m, rest_height_m=report.apex.rest_height_m,
+        target_apex_height_m=report.target_apex_height_m,
+        predicted_apex_height_m=report.predicted_apex_height_m)

@@ -1,6 +1,6 @@
 """``terrain-jump report``: the apex of a recorded jump, re-detected from its raw data.
 
-    terrain-jump report BAG [--json]
+    terrain-jump report BAG [--plot FILE.png] [--json]
     terrain-jump report BAG --image-topic TOPIC --metres-per-pixel M --zero-height-row ROW
                         [--threshold T] [--json]
 
@@ -68,6 +68,9 @@ def add_parser(subparsers: Any) -> None:
                         "downwards)")
     report.add_argument("--threshold", type=int_in_range(1, 254), default=128, metavar="T",
                         help="grey level above which a pixel is the ball (default 128)")
+    report.add_argument("--plot", metavar="FILE.png", default=None,
+                        help="a jump bag: write the figure of the jump (command, measured "
+                        "actuator, rod height, apex)")
     report.add_argument("--json", action="store_true", help="one JSON object on stdout")
     report.set_defaults(func=run_report)
 
@@ -122,6 +125,13 @@ def _report_jump(args: argparse.Namespace) -> int:
     except ObservationError as exc:
         return report_error(PROG, f"no apex in {topics.ROD_TRACK_TOPIC}: {exc}", EXIT_FAILED)
     data = result.as_dict()
+    if args.plot:
+        from terrain_jump.analysis.jump_report import plot_jump_report
+
+        try:
+            data["plot"] = str(plot_jump_report(result, args.plot))
+        except OSError as exc:
+            return report_error(PROG, f"--plot {args.plot}: {exc.strerror or exc}", EXIT_USAGE)
     if args.json:
         print(json.dumps(data, indent=2))
         return EXIT_OK
@@ -140,4 +150,6 @@ def _report_jump(args: argparse.Namespace) -> int:
     print(f"achieved - target:   {mm(data['achieved_minus_target_m'])}")
     print(f"camera samples:      {result.track_samples} ({result.samples_out_of_order} out of "
           "order, skipped)")
+    if args.plot:
+        print(f"figure:              {data['plot']}")
     return EXIT_OK
