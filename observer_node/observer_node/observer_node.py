@@ -22,8 +22,9 @@ service and recorded on /execute_jump/result.
 Recording: every subscription is ``raw=True``: the CDR bytes go into the bag
 as received (log time = receive time); only the plan's id, the batches' plan
 id and the camera samples are deserialized, for naming and the apex. A bag
-holds the pre-roll (``preroll_s``: the latched plan and the rest before
-motion), /jump_plan, /actuator_state (commanded z_d and the measured state),
+holds the jump's own plan (kept by id from /jump_plan: the latest plan there
+need not be the one executed), the pre-roll (``preroll_s``: the rest before
+motion), /actuator_state (commanded z_d and the measured state),
 /rod_track, the goal status, the camera frames (``track_frames``), the
 observer's /apex and the executor's result, with the plan's parameter set
 (``parameters_yaml``) and the observer's parameters in metadata custom_data.
@@ -114,7 +115,7 @@ class ObserverNode(SuiteNode):
         self._jump: _Jump | None = None
         self._stopped = False  # set by stop(): callbacks still queued record nothing
         self._seen_goals: set[bytes] = set()
-        self._plans: dict[str, JumpPlan] = {}
+        self._plans: dict[str, tuple[JumpPlan, int, bytes]] = {}  # id -> (plan, t_ns, CDR)
         self._track_frames = bool(p["track_frames"])
         self._image_topic = str(p["image_topic"]).strip() or topics.CAMERA_IMAGE_TOPIC
         self._tracker: BallTracker | None = None
@@ -139,8 +140,7 @@ class ObserverNode(SuiteNode):
         if p["record"]:
             self._recorder = JumpRecorder(
                 self._bag_dir, suite_topics(extra), preroll_s=float(p["preroll_s"]),
-                flush_interval_s=float(p["flush_interval_s"]),
-                keep_latest=[topics.JUMP_PLAN_TOPIC])
+                flush_interval_s=float(p["flush_interval_s"]))
             problem = _directory_problem(self._bag_dir)
             if problem:
                 self.get_logger().error(f"bag_dir {str(self._bag_dir)!r}: {problem}: jumps will "
@@ -190,10 +190,13 @@ class ObserverNode(SuiteNode):
     def _on_plan(self, raw: bytes) -> None:
         msg = deserialize_message(raw, JumpPlan)
         with self._lock:
-            self._plans[msg.id] = msg
+            self._plans[msg.id] = (msg, time.time_ns(), bytes(raw))
             while len(self._plans) > PLANS_KEPT:
                 self._plans.pop(next(iter(self._plans)))
-            self._record(topics.JUMP_PLAN_TOPIC, raw)
+            # Into an open bag only: a jump's bag gets its own plan when it opens (the
+            # latest plan on /jump_plan need not be the one executed).
+            if self._recorder is not None and self._recorder.recording is not None:
+                self._record(topics.JUMP_PLAN_TOPIC, raw)
 
     def _on_status(self, raw: bytes) -> None:
         msg = deserialize_message(raw, GoalStatusArray)
@@ -256,7 +259,8 @@ class ObserverNode(SuiteNode):
     def _open_bag(self, jump: _Jump) -> None:
         if self._recorder is None:
             return
-        plan = self._plans.get(jump.plan_id)
+        kept = self._plans.get(jump.plan_id)
+        plan = kept[0] if kept is not None else None
         custom = {"plan_id": jump.plan_id,
                   "observer_parameters": json.dumps(self._params, sort_keys=True)}
         if plan is not None:
@@ -266,7 +270,8 @@ class ObserverNode(SuiteNode):
                           parameters_yaml=plan.parameters_yaml)
         jump.bag = self._recorder.start(
             jump.plan_id, plan.terrain if plan is not None else "unknown",
-            float(plan.target_apex_height) if plan is not None else 0.0, custom_data=custom)
+            float(plan.target_apex_height) if plan is not None else 0.0, custom_data=custom,
+            head=[] if kept is None else [(topics.JUMP_PLAN_TOPIC, kept[1], kept[2])])
         if jump.bag is None:
             jump.bag_failed = True
             self.get_logger().error(f"jump {jump.plan_id}: cannot record it: "
@@ -334,8 +339,8 @@ class ObserverNode(SuiteNode):
         # The frames' times are camera stamps: counted from the motion the fit found.
         msg.apex_time = float(obs.apex_time_s - (obs.motion_start_time_s
                                                  if self._track_frames else 0.0))
-        plan = self._plans.get(jump.plan_id)
-        msg.target_apex_height = float(plan.target_apex_height) if plan is not None else 0.0
+        kept = self._plans.get(jump.plan_id)
+        msg.target_apex_height = float(kept[0].target_apex_height) if kept is not None else 0.0
         msg.fit_rms_residual = float(obs.fit_rms_residual_m)
         msg.samples_used = int(obs.samples_used)
         return msg

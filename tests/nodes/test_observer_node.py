@@ -90,6 +90,12 @@ class Bench:
         msg = conversions.plan_to_msg(plan)
         self.plan_pub.publish(msg)
         time.sleep(0.3)  # the latched plan reaches the observer before the goal
+        # Another plan comes after it (as the demo plans a second terrain): the bag
+        # still holds the plan that was executed.
+        decoy = conversions.plan_to_msg(plan)
+        decoy.id, decoy.terrain = "decoy-plan", "rigid"
+        self.plan_pub.publish(decoy)
+        time.sleep(0.3)
         out = self.client.execute(self.client.goal(msg), WAIT_S)
         deadline = time.monotonic() + 20.0
         while not self.bags and time.monotonic() < deadline:
@@ -136,7 +142,8 @@ def test_a_sim_jump_is_recorded_end_to_end_with_its_apex(bench: Any, plan: Plan,
     counts = {t.name: t.message_count for t in info.topics}
     for name in (*topics.RECORDED_TOPICS, *topics.OBSERVER_EXTRA_TOPICS):
         assert counts.get(name, 0) >= 1, (name, counts)
-    assert info.jump["plan_id"] == plan.id
+    assert info.jump["plan_id"] == plan.id and info.jump["terrain"] == "poppy_seeds"
+    assert counts[topics.JUMP_PLAN_TOPIC] == 1
     assert abs(info.jump["observed_apex_height_m"] - plan.predicted_apex_height_m) < APEX_TOL_M
     assert info.custom_data["parameters_yaml"] == plan.parameters_yaml
     got = list(read_messages(bag))

@@ -80,8 +80,11 @@ class JumpRecorder:
 
     def start(self, plan_id: str, terrain: str, target_apex_height_m: float, *,
               start_time_ns: int | None = None,
-              custom_data: Mapping[str, str] | None = None) -> Path | None:
-        """Open the jump's bag (named by ``bags.naming``) and write the pre-roll into it.
+              custom_data: Mapping[str, str] | None = None,
+              head: Iterable[tuple[str, int, bytes]] = ()) -> Path | None:
+        """Open the jump's bag (named by ``bags.naming``) and write the pre-roll into it,
+        with ``head`` (topic, log time, bytes): messages the caller kept for this jump
+        (its plan, which may be older than the pre-roll), in log-time order with the rest.
 
         A bag still open is finished first. Returns the bag's path, or None when it
         cannot be written (``last_error`` says why; the recorder keeps buffering).
@@ -108,7 +111,7 @@ class JumpRecorder:
                                   f"{exc.strerror or exc}")
                 return None
             self._writer = writer
-            held = list(self._ring)
+            held = list(self._ring) + [(t, n, bytes(d)) for t, n, d in head]
             self._ring.clear()
             buffered = {(t, n) for t, n, _ in held}
             for topic, (t_ns, payload) in self._latest.items():

@@ -13,7 +13,10 @@
    terrain, and the rigid-ground plan also on poppy seeds (the paper's
    control group: a plan that ignores the terrain falls short);
 6. prints a table (target, predicted, simulated hop, error, solve time), the
-   jump on the sim rig, and writes plots and the plans to ``out/demo/``.
+   jump on the sim rig, and writes plots and the plans to ``out/demo/``;
+7. ends with the bag the observer recorded of the rig's jump (in
+   ``out/demo/bags/``), its ``bag info`` and its ``report`` (figure
+   ``out/demo/jump_report.png``).
 
 The suite runs in the main thread (the launcher handles signals there); the
 requests run in a worker thread with their own rclpy context. Ctrl-C stops
@@ -82,6 +85,8 @@ class Jumped:
     late_segments: int
     min_buffer_fill: int
     buffer_depth: int
+    observed_apex_height_m: float | None = None  # the observer's fit (/apex)
+    bag: str = ""  # the observer's bag of the jump (/jump_bag)
 
 
 @dataclass
@@ -202,8 +207,12 @@ def _jump_on_the_rig(asked: list[Asked], args: argparse.Namespace, domain: int,
     hop = out.hop_height_m
     say(f"  {r.status}: {r.message}; camera: "
         f"{'no samples' if hop is None else f'hop {hop * 1e3:.2f} mm'}")
+    observed = None if out.observed_apex is None else float(out.observed_apex.apex_height)
+    if out.bag:
+        say(f"  observer: apex {'-' if observed is None else f'{observed * 1e3:.2f} mm'}, "
+            f"bag {out.bag}")
     return Jumped(plan.id, out.success, r.status, r.message, hop, r.samples_sent,
-                  r.late_samples, r.min_buffer_fill, r.buffer_depth)
+                  r.late_samples, r.min_buffer_fill, r.buffer_depth, observed, out.bag)
 
 
 def _ask_both(args: argparse.Namespace, domain: int) -> DemoJob:
@@ -308,6 +317,40 @@ def _write_outputs(out_dir: Path, results: list[tuple[Row, Any, Any]]) -> list[P
     return written
 
 
+def _show_bag(jumped: Jumped | None, out_dir: Path) -> dict[str, Any] | None:
+    """The end of the demo: the jump's bag, its ``bag info`` and its ``report`` (with the
+    report's figure in ``out_dir``); None when there is no bag to show."""
+    from terrain_jump.analysis.jump_report import plot_jump_report, report_jump_bag
+    from terrain_jump.bags.errors import BagError
+    from terrain_jump.bags.reader import bag_info, format_info
+    from terrain_jump.observation.apex import ObservationError
+
+    if jumped is None or not jumped.bag:
+        print("\nno bag: the observer announced none for the jump")
+        return None
+    try:
+        info = bag_info(jumped.bag)
+        report = report_jump_bag(jumped.bag)
+        figure = plot_jump_report(report, out_dir / "jump_report.png")
+    except (BagError, ObservationError, OSError) as exc:
+        print(f"\nthe bag {jumped.bag} cannot be reported: {exc}")
+        return None
+    data = report.as_dict()
+    print(f"\nbag of the jump: {jumped.bag}\n")
+    print(f"$ terrain-jump bag info {jumped.bag}")
+    print(format_info(info))
+    print(f"\n$ terrain-jump report {jumped.bag} --plot {figure}")
+    print(f"re-detected apex {report.apex.apex_height_m * 1e3:.2f} mm at "
+          f"{report.apex.apex_time_s:.4f} s ({report.apex.samples_used} samples, RMS "
+          f"{report.apex.fit_rms_residual_m * 1e3:.3f} mm); recorded "
+          f"{(report.recorded_apex_height_m or 0.0) * 1e3:.2f} mm; target "
+          f"{(report.target_apex_height_m or 0.0) * 1e3:.2f} mm, predicted "
+          f"{(report.predicted_apex_height_m or 0.0) * 1e3:.2f} mm; achieved - target "
+          f"{(data['achieved_minus_target_m'] or 0.0) * 1e3:+.2f} mm")
+    print(f"wrote {figure}")
+    return {**data, "plot": str(figure)}
+
+
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``terrain-jump demo``."""
     from terrain_jump.suite import workspace
@@ -341,8 +384,11 @@ def run(args: argparse.Namespace) -> int:
     # a fresh machine gets (cold starts) and no stale cache entry can change it.
     cache_dir = (args.cache_dir.expanduser().resolve() if args.cache_dir is not None
                  else log_root / "cache")
+    # The observer's bags go beside the demo's other outputs.
+    bag_dir = out_dir / "bags"
     override = ("planner_node:\n  ros__parameters:\n    prefill_cache: false\n"
-                f"    cache_dir: {json.dumps(str(cache_dir))}\n")
+                f"    cache_dir: {json.dumps(str(cache_dir))}\n"
+                f"observer_node:\n  ros__parameters:\n    bag_dir: {json.dumps(str(bag_dir))}\n")
     say(f"starting the sim suite (ROS_DOMAIN_ID={domain}, logs under {log_root}, "
         f"solution cache {cache_dir})")
     started = time.monotonic()
@@ -394,6 +440,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {jumped.message}")
     for p in written:
         print(f"wrote {p}")
+    bag_report = _show_bag(jumped, out_dir)
     if args.json:
         print(json.dumps({
             "domain_id": domain,
@@ -413,8 +460,11 @@ def run(args: argparse.Namespace) -> int:
                 "message": jumped.message, "hop_height_m": jumped.hop_height_m,
                 "segments_sent": jumped.segments_sent, "late_segments": jumped.late_segments,
                 "min_buffer_fill": jumped.min_buffer_fill, "buffer_depth": jumped.buffer_depth,
+                "observed_apex_height_m": jumped.observed_apex_height_m,
+                "bag": jumped.bag or None,
             },
+            "bag_report": bag_report,
         }, indent=1))
     ok = (clean and len(asked) == len(TERRAINS) and all(a.success for a in asked)
-          and jumped is not None and jumped.success)
+          and jumped is not None and jumped.success and bag_report is not None)
     return EXIT_OK if ok else EXIT_FAILED
