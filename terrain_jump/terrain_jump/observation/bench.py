@@ -10,8 +10,9 @@ crop that holds the bright pixels.
 
 Measured on this 2-core machine shared with other jobs (``terrain-jump bench
 observe``, 2000 frames of 64 x 512 mono8, one process, OpenCV 5.1 limited to one
-thread), two runs: numpy + scipy 5 500 and 5 900 frames/s, OpenCV 2 800 and
-2 300 frames/s, the two centres within 0.002 px of each other. The numpy
+thread), three runs at different loads: numpy + scipy 5 500, 5 900 and 11 500
+frames/s, OpenCV 2 800, 2 300 and 4 900 frames/s, the two centres within
+0.002 px of each other. The numpy
 tracker is the faster (OpenCV labels and measures the whole 32 768-pixel frame
 on every call; the numpy one only the crop around the bright pixels), so the
 observer uses it; both are above the camera's 1000 frames/s (5x and 2x).
