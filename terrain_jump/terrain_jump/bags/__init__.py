@@ -12,9 +12,12 @@ Exports:
 * ``types``: ``bag_typestore()`` (Jazzy + terrain_msgs from its .msg texts);
 * ``messages``: CDR from the core's dataclasses (tests, offline tools);
 * ``errors``: ``BagError`` and its subclasses;
-* ``bench``: ``bench_recording()`` (messages/s and headroom over a jump's stream).
+* ``bench``: ``bench_recording()`` (messages/s and headroom over a jump's stream);
+* ``recorder``: ``JumpRecorder`` (the observer's: pre-roll ring buffer, one bag per
+  jump, write errors kept rather than raised).
 
-Replay (``bag play``) belongs here too and is not written yet.
+Replay (``terrain-jump bag play``) publishes over DDS, so it lives in
+``terrain_jump.ros.player``.
 """
 
 from terrain_jump.bags.errors import (
@@ -29,12 +32,13 @@ from terrain_jump.bags.errors import (
 )
 from terrain_jump.bags.naming import bag_name, parse_bag_name
 from terrain_jump.bags.reader import BagInfo, BagMessage, bag_info, format_info, read_messages
+from terrain_jump.bags.recorder import JumpRecorder
 from terrain_jump.bags.repair import RepairResult, repair_bag
 from terrain_jump.bags.writer import JumpBagWriter, TopicSpec, suite_topics
 
 __all__ = [
     "BagCorruptError", "BagError", "BagExistsError", "BagInfo", "BagMessage",
-    "BagNotFoundError", "BagTruncatedError", "BagWriteError", "JumpBagWriter",
+    "BagNotFoundError", "BagTruncatedError", "BagWriteError", "JumpBagWriter", "JumpRecorder",
     "MissingTopicError", "RepairResult", "TopicSpec", "UnknownTopicError", "bag_info",
     "bag_name", "format_info", "parse_bag_name", "read_messages", "repair_bag", "suite_topics",
 ]

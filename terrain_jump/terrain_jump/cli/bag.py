@@ -1,10 +1,13 @@
-"""``terrain-jump bag``: look into and mend rosbag2 bags (no ROS needed).
+"""``terrain-jump bag``: look into, mend and replay rosbag2 bags (info and repair need no ROS).
 
     terrain-jump bag info BAG [--json]    topics, types, counts, duration (as ``ros2 bag
                                           info``), and the jump's plan, target and apex
     terrain-jump bag repair BAG           a bag whose recorder was killed made readable up
                                           to its last complete chunk (metadata rebuilt; the
                                           damaged file kept as <name>.mcap.damaged)
+    terrain-jump bag play BAG [--rate R] [--topics T ...] [--loop] [--start-offset S]
+                                          republished with the recorded timing and QoS
+                                          on this shell's ROS_DOMAIN_ID (as ros2 bag play)
 
 A bag that cannot be read (missing, corrupt, cut short, of another robot) is bad
 input: one line on stderr, exit 2.

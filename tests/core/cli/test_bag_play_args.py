@@ -1,0 +1,30 @@
+"""`terrain-jump bag play` refuses bad input before any ROS set-up (exit 2, one line)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["{missing}"], "no bag at"),
+        (["{missing}", "--rate", "0"], "--rate"),
+        (["{missing}", "--start-offset", "-1"], "--start-offset"),
+        (["{file}"], "is not a bag directory"),
+    ],
+)
+def test_bag_play_refuses_bad_input(tmp_path: Path, args: list[str], message: str) -> None:
+    (tmp_path / "file").write_text("not a bag")
+    argv = [a.format(missing=tmp_path / "nothing", file=tmp_path / "file") for a in args]
+    result = subprocess.run([str(TERRAIN_JUMP), "bag", "play", *argv], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
