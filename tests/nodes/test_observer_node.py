@@ -235,3 +235,52 @@ def test_the_image_path_rendered_frames_tracked_and_recorded(
         ex.stop()
         obs.destroy_node()
         ex.destroy_node()
+
+
+def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_skipped(
+        ros_context: Any, spin_in_thread: Any, tmp_path: Path) -> None:
+    """No executor, no goal status: /rod_track batches of a plan id (a lab tracker) start a
+    jump, silence ends it (idle_timeout_s); a batch sent twice is recorded but its
+    samples are not used twice. The track is synthetic with a known apex of 50 mm."""
+    from terrain_msgs.msg import RodTrackBatch
+
+    from terrain_jump.observation.synthetic import SyntheticJump, synthetic_track
+
+    obs = observer_node.ObserverNode(context=ros_context, argv=[], parameter_overrides=[
+        Parameter("bag_dir", value=str(tmp_path)), Parameter("idle_timeout_s", value=0.5),
+        Parameter("apex_fit_gravity", value=False), Parameter("apex_top_fraction", value=0.5)])
+    apexes: list[Any] = []
+    bags: list[str] = []
+    obs.create_subscription(ApexObservation, topics.APEX_TOPIC, apexes.append,
+                            qos_profile(topics.APEX_QOS))
+    obs.create_subscription(String, topics.JUMP_BAG_TOPIC, lambda m: bags.append(m.data),
+                            qos_profile(topics.JUMP_BAG_QOS))
+    pub = obs.create_publisher(RodTrackBatch, topics.ROD_TRACK_TOPIC,
+                               qos_profile(topics.ROD_TRACK_QOS))
+    spinner = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    spinner.add_node(obs)
+    spin_in_thread(spinner)
+    try:
+        t, h = synthetic_track(SyntheticJump(apex_rise_m=0.05), rate_hz=1000.0,
+                               noise_m=0.0002, seed=3)
+        batches = [(t[i:i + 20], h[i:i + 20]) for i in range(0, t.size, 20)]
+        batches.insert(12, batches[10])  # a batch again, out of order
+        time.sleep(0.5)
+        for bt, bh in batches:
+            msg = RodTrackBatch(plan_id="lab-jump-1", time=list(map(float, bt)),
+                                rod_height=list(map(float, bh)))
+            pub.publish(msg)
+            time.sleep(0.005)
+        deadline = time.monotonic() + 20.0
+        while not bags and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert bags and apexes, "no bag or apex after the stream went silent"
+        assert apexes[0].plan_id == "lab-jump-1"
+        assert abs(apexes[0].apex_height - 0.05) < 5e-4
+        info = bag_info(bags[0])
+        counts = {x.name: x.message_count for x in info.topics}
+        assert counts[topics.ROD_TRACK_TOPIC] == len(batches)  # every message recorded
+        assert "lab-jump-1_unknown_0.0mm" in bags[0]
+    finally:
+        obs.stop()
+        obs.destroy_node()
