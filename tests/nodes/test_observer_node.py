@@ -198,7 +198,10 @@ def test_the_image_path_rendered_frames_tracked_and_recorded(
     (track_frames) and finds the apex from the frames alone."""
     ex = executor_node.ExecutorNode(context=ros_context, argv=[], parameter_overrides=[
         Parameter("camera_frames", value=True),
-        Parameter("sim.camera_pretrigger_s", value=0.1)])
+        Parameter("sim.camera_pretrigger_s", value=0.1),
+        # Rendering, tracking and recording 1000 frames/s share this process's GIL with
+        # the real-time rig: the watchdog must not take a slow call for a stalled link.
+        Parameter("watchdog_timeout_s", value=10.0)])
     obs = observer_node.ObserverNode(context=ros_context, argv=[], parameter_overrides=[
         Parameter("bag_dir", value=str(tmp_path)), Parameter("track_frames", value=True),
         Parameter("metres_per_pixel", value=2e-4), Parameter("zero_height_row", value=360.0)])
