@@ -205,6 +205,14 @@ def test_demo_runs_end_to_end(tmp_path: Path) -> None:
                  "comparison.png", "plan_poppy_seeds_60mm.json", "plan_rigid_60mm.json"):
         assert (out_dir / name).stat().st_size > 0, name
     assert load_plan(out_dir / "plan_rigid_60mm.json").terrain == "rigid"
+    # It ends with the observer's bag of the rig's jump, its info and its report.
+    bag = summary["rig_jump"]["bag"]
+    assert bag and Path(bag).parent == out_dir / "bags" and (Path(bag) / "metadata.yaml").is_file()
+    assert f"$ terrain-jump bag info {bag}" in out and "Observed apex:" in out
+    report = summary["bag_report"]
+    assert report["plan_id"] == summary["rig_jump"]["plan_id"]  # the executed plan's bag
+    assert abs(report["apex_height_m"] - report["predicted_apex_height_m"]) < 0.003, report
+    assert (out_dir / "jump_report.png").stat().st_size > 0
     log = (logs / "latest" / "planner_node.log").read_text()
     assert "plan_jump apex 0.06 m on poppy_seeds: planned" in log and "stopped" in log
     # nothing left running: the planner's pid is gone
