@@ -99,6 +99,10 @@ class _Jump:
     track_t: list[np.ndarray] = field(default_factory=list)
     track_h: list[np.ndarray] = field(default_factory=list)
     created_unix_s: float = field(default_factory=time.time)
+    # Samples of /rod_track batches without a plan id (a lab tracker at rest) from the
+    # pre-roll: the rest height, when the plan's own batches start with the motion.
+    pre_t: list[np.ndarray] = field(default_factory=list)
+    pre_h: list[np.ndarray] = field(default_factory=list)
 
 
 class ObserverNode(SuiteNode):
@@ -123,6 +127,9 @@ class ObserverNode(SuiteNode):
         # pre-roll on, whichever topic's first message started it.
         self._frame_track: collections.deque[tuple[float, float]] = collections.deque(
             maxlen=FRAMES_KEPT)
+        # (receive time [s], times, heights) of recent /rod_track batches with no plan id.
+        self._idle_track: collections.deque[tuple[float, np.ndarray, np.ndarray]] = (
+            collections.deque())
         if self._track_frames:
             try:
                 self._tracker = BallTracker(metres_per_pixel=float(p["metres_per_pixel"]),
@@ -236,13 +243,27 @@ class ObserverNode(SuiteNode):
                     jump = self._jump = _Jump(goal_id=None)
                 if not jump.plan_id:
                     jump.plan_id = plan_id
+                    horizon = time.monotonic() - float(self._params["preroll_s"])
+                    for received, t_s, h_m in self._idle_track:
+                        if received >= horizon:
+                            jump.pre_t.append(t_s)
+                            jump.pre_h.append(h_m)
+                    self._idle_track.clear()
                     self._open_bag(jump)
                 jump.last_message = time.monotonic()
             self._record(topic, raw)
-            if (topic == topics.ROD_TRACK_TOPIC and jump is not None and plan_id
-                    and plan_id == jump.plan_id):
+            if topic != topics.ROD_TRACK_TOPIC:
+                return
+            if jump is not None and plan_id and plan_id == jump.plan_id:
                 jump.track_t.append(np.asarray(msg.time, dtype=float))
                 jump.track_h.append(np.asarray(msg.rod_height, dtype=float))
+            elif not plan_id:
+                now = time.monotonic()
+                self._idle_track.append((now, np.asarray(msg.time, dtype=float),
+                                         np.asarray(msg.rod_height, dtype=float)))
+                horizon = now - float(self._params["preroll_s"])
+                while self._idle_track and self._idle_track[0][0] < horizon:
+                    self._idle_track.popleft()
 
     def _on_image(self, raw: bytes) -> None:
         msg = deserialize_message(raw, Image)
@@ -321,6 +342,11 @@ class ObserverNode(SuiteNode):
         else:
             t = np.concatenate(jump.track_t) if jump.track_t else np.zeros(0)
             h = np.concatenate(jump.track_h) if jump.track_h else np.zeros(0)
+            if jump.pre_t and t.size:
+                # The pre-roll's samples that come before the plan's own, on its time axis.
+                pre_t, pre_h = np.concatenate(jump.pre_t), np.concatenate(jump.pre_h)
+                before = pre_t < t[0]
+                t, h = np.concatenate([pre_t[before], t]), np.concatenate([pre_h[before], h])
         keep = _increasing(t)
         try:
             obs = detect_apex(t[keep], h[keep], plan_id=jump.plan_id, top_fraction=top,

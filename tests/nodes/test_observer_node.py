@@ -243,8 +243,9 @@ def test_the_image_path_rendered_frames_tracked_and_recorded(
 def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_skipped(
         ros_context: Any, spin_in_thread: Any, tmp_path: Path) -> None:
     """No executor, no goal status: /rod_track batches of a plan id (a lab tracker) start a
-    jump, silence ends it (idle_timeout_s); a batch sent twice is recorded but its
-    samples are not used twice. The track is synthetic with a known apex of 50 mm."""
+    jump, silence ends it (idle_timeout_s); the batches at rest before, without a plan
+    id, are the pre-roll (in the bag and in the fit); a batch sent twice is recorded but
+    its samples are not used twice. The track is synthetic with a known apex of 50 mm."""
     from terrain_msgs.msg import RodTrackBatch
 
     from terrain_jump.observation.synthetic import SyntheticJump, synthetic_track
@@ -267,11 +268,13 @@ def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_sk
         t, h = synthetic_track(SyntheticJump(apex_rise_m=0.05), rate_hz=1000.0,
                                noise_m=0.0002, seed=3)
         batches = [(t[i:i + 20], h[i:i + 20]) for i in range(0, t.size, 20)]
-        batches.insert(12, batches[10])  # a batch again, out of order
+        batches.insert(20, batches[18])  # a batch again, out of order
         time.sleep(0.5)
-        for bt, bh in batches:
-            msg = RodTrackBatch(plan_id="lab-jump-1", time=list(map(float, bt)),
-                                rod_height=list(map(float, bh)))
+        for k, (bt, bh) in enumerate(batches):
+            # The tracker has no plan id yet for the first 0.24 s (rest, then 40 ms into
+            # the push-off): the observer's pre-roll gives the fit its rest.
+            msg = RodTrackBatch(plan_id="lab-jump-1" if k >= 12 else "",
+                                time=list(map(float, bt)), rod_height=list(map(float, bh)))
             pub.publish(msg)
             time.sleep(0.005)
         deadline = time.monotonic() + 20.0
