@@ -33,6 +33,9 @@ setup(
         # robot.yaml and the node files (planner_node.yaml, ...), then the terrains.
         (f"share/{PACKAGE}/params", sorted(glob("params/*.yaml"))),
         (f"share/{PACKAGE}/params/terrains", sorted(glob("params/terrains/*.yaml"))),
+        # the sim-* profiles' driver settings and the lab's file per driver
+        (f"share/{PACKAGE}/params/sim", sorted(glob("params/sim/*.yaml"))),
+        (f"share/{PACKAGE}/params/lab", sorted(glob("params/lab/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

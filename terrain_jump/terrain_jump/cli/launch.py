@@ -44,6 +44,9 @@ examples:
   terrain-jump launch                      # the sim profile
   terrain-jump launch sim --params my.yaml # with parameter overrides
   # my.yaml:  planner_node: {{ros__parameters: {{default_terrain: rigid}}}}
+  terrain-jump launch sim-copley-serial    # the copley driver against a simulated drive
+  terrain-jump launch lab --params params/lab/copley_serial.yaml   # the lab's drive
+  # then, in another shell:  terrain-jump jump --height 0.06 --terrain poppy_seeds
 """
 
 

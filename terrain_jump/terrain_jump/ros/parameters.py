@@ -132,6 +132,71 @@ EXECUTOR_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
 ))
 
 
+#: The simulated Copley drive node of the ``sim-copley-*`` profiles
+#: (:mod:`terrain_jump.ros.rig_sim`; params/copley_drive_sim.yaml documents them).
+COPLEY_DRIVE_SIM_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
+    ParameterSpec("transport", "serial", "serial: Copley's ASCII protocol on a pseudo-terminal; "
+                  "canopen: a CiA 402 node on a python-can bus (as copley.transport).",
+                  read_only=True),
+    ParameterSpec("port_link", "copley_drive.pty", "serial: a symlink made at this path to "
+                  "the pty's device (relative: in the node's working directory, the launch "
+                  "run's directory); the executor's copley.port names the same path.",
+                  read_only=True),
+    ParameterSpec("baud", 9600, "[bit/s] serial: the drive's rate at power-on (the driver "
+                  "switches it with r0x90).", read_only=True, int_range=(9600, 115200)),
+    ParameterSpec("can_interface", "udp_multicast", "canopen: python-can interface "
+                  "(udp_multicast: across processes on this machine; socketcan for vcan0).",
+                  read_only=True),
+    ParameterSpec("can_channel", "239.74.163.2", "canopen: python-can channel (a multicast "
+                  "group for udp_multicast, vcan0 for socketcan).", read_only=True),
+    ParameterSpec("node_id", 1, "[-] canopen: the drive's node id.", read_only=True,
+                  int_range=(1, 127)),
+    ParameterSpec("bitrate", 1_000_000, "[bit/s] canopen: the bus bitrate.", read_only=True,
+                  int_range=(10_000, 1_000_000)),
+    ParameterSpec("counts_per_m", 1e6, "[counts/m] encoder counts per metre (as "
+                  "copley.counts_per_m).", read_only=True, float_range=(1.0, 1e9)),
+    ParameterSpec("buffer_depth", 32, "[-] PVT buffer slots.", read_only=True,
+                  int_range=(2, 255)),
+    ParameterSpec("servo_rate_hz", 1000.0, "[Hz] how often the rig is advanced to the "
+                  "drive's clock (also the camera's frame rate).", read_only=True,
+                  float_range=(50.0, 20_000.0)),
+    ParameterSpec("terrain", "poppy_seeds", "Terrain the simulated rig stands on (as the "
+                  "executor's terrain).", read_only=True),
+    ParameterSpec("params_dir", "", "Directory with robot.yaml and terrains/; empty: the "
+                  "repository's params/.", read_only=True),
+    ParameterSpec("camera_batch_rate_hz", 50.0, "[Hz] batches per second on /rod_track.",
+                  read_only=True, float_range=(1.0, 1000.0)),
+    ParameterSpec("ready_file", "copley_drive_sim.ready", "Written (relative: in the working "
+                  "directory) once the drive answers; the launcher starts the executor "
+                  "after it.", read_only=True),
+))
+
+#: The simulated joint_trajectory_controller of the ``sim-ros2-control`` profile
+#: (:mod:`terrain_jump.ros.sim_controller`; params/sim_controller.yaml). Its node name is
+#: the controller's name (the launcher's ``-r __node:=``).
+SIM_CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
+    ParameterSpec("joints", "hop_joint", "The controller's joints (comma-separated).",
+                  read_only=True),
+    ParameterSpec("state_joints", "", "Joints on /joint_states (comma-separated; empty: the "
+                  "controller's).", read_only=True),
+    ParameterSpec("terrain", "poppy_seeds", "Terrain the simulated rig stands on.",
+                  read_only=True),
+    ParameterSpec("params_dir", "", "Directory with robot.yaml and terrains/; empty: the "
+                  "repository's params/.", read_only=True),
+    ParameterSpec("start_position_m", 0.0, "[m] the joint's position at start-up.",
+                  read_only=True, float_range=(-1.0, 1.0)),
+    ParameterSpec("update_rate_hz", 250.0, "[Hz] the controller's update rate (also the "
+                  "camera's frame rate).", read_only=True, float_range=(10.0, 2000.0)),
+    ParameterSpec("state_every", 2, "[-] updates per JointState message.", read_only=True,
+                  int_range=(1, 1000)),
+    ParameterSpec("camera_batch_rate_hz", 50.0, "[Hz] batches per second on /rod_track.",
+                  read_only=True, float_range=(1.0, 1000.0)),
+    ParameterSpec("ready_file", "sim_controller.ready", "Written (relative: in the working "
+                  "directory) once the controller subscribes and publishes; the launcher "
+                  "starts the executor after it.", read_only=True),
+))
+
+
 def prefixed(plugin_name: str, specs: tuple[ParameterSpec, ...]) -> tuple[ParameterSpec, ...]:
     """A plugin's parameter table as the executor declares it: '<plugin>.<name>',
     read-only (the plugin reads them once, at configure)."""
@@ -180,7 +245,7 @@ class _NodeTables(Mapping[str, tuple[ParameterSpec, ...]]):
     """NODE_PARAMETERS: the executor's table is built on first use (it loads the
     installed plugins' classes, which importing this module must not do)."""
 
-    _names = ("planner_node", "executor_node")
+    _names = ("planner_node", "executor_node", "copley_drive_sim", "sim_controller")
 
     def __init__(self) -> None:
         self._executor: tuple[ParameterSpec, ...] | None = None
@@ -188,6 +253,10 @@ class _NodeTables(Mapping[str, tuple[ParameterSpec, ...]]):
     def __getitem__(self, key: str) -> tuple[ParameterSpec, ...]:
         if key == "planner_node":
             return PLANNER_PARAMETERS
+        if key == "copley_drive_sim":
+            return COPLEY_DRIVE_SIM_PARAMETERS
+        if key == "sim_controller":
+            return SIM_CONTROLLER_PARAMETERS
         if key == "executor_node":
             if self._executor is None:
                 self._executor = executor_parameters()

@@ -43,6 +43,8 @@ SIGINT_TIMEOUT_S = 10.0
 SIGTERM_TIMEOUT_S = 5.0
 SIGKILL_TIMEOUT_S = 5.0
 POLL_INTERVAL_S = 0.05
+#: How long a node with a ready_file gets to write it before the launch fails [s].
+READY_TIMEOUT_S = 60.0
 LOG_TAIL_LINES = 20
 
 _PR_SET_PDEATHSIG = 1
@@ -231,16 +233,42 @@ def resolve_nodes(
     names = [n.name for n in profile.nodes]
     known = parameter_tables or {}
     tables = {n.name: known[n.executable] for n in profile.nodes if n.executable in known}
+    if profile.required_parameters and params_override is None:
+        needed = ", ".join(f"{node}.{key}" for node, key in profile.required_parameters)
+        raise LaunchError(
+            f"profile {profile.name!r} needs --params FILE setting {needed} (e.g. "
+            f"{params_dir / 'lab' / 'copley_serial.yaml'}; see params/lab/)"
+        )
     if params_override is not None:
         check_params_file(params_override, names, tables)
+        check_required_parameters(params_override, profile.required_parameters)
+    for extra in dict.fromkeys(f for n in profile.nodes for f in n.extra_params):
+        check_params_file(params_dir / extra, names, tables)
     resolved = []
     for spec in profile.nodes:
         exe = find_executable(spec.package, spec.executable, env)
         own = params_dir / spec.params_file
         check_params_file(own, [spec.name], tables)
-        files = [own] + ([params_override] if params_override is not None else [])
+        files = [own] + [params_dir / f for f in spec.extra_params]
+        files += [params_override] if params_override is not None else []
         resolved.append(ResolvedNode(spec, node_command(exe, files, spec.name), files))
     return resolved
+
+
+def check_required_parameters(path: Path, required: Sequence[tuple[str, str]]) -> None:
+    """Refuse a params file (already checked by :func:`check_params_file`) that does not
+    set each (node, parameter) of ``required`` in a section naming that node."""
+    if not required:
+        return
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    for node, key in required:
+        values = [_flattened(body["ros__parameters"]) for section, body in data.items()
+                  if str(section).strip().lstrip("/") == node]
+        if not any(key in v for v in values):
+            raise LaunchError(
+                f"params file {path}: sets no {node}.ros__parameters.{key}; this profile "
+                f"takes it from the file (e.g. '{node}: {{ros__parameters: {{{key}: copley}}}}')"
+            )
 
 
 def node_command(executable: Path, params_files: Sequence[Path], name: str) -> list[str]:
@@ -353,6 +381,7 @@ class Launcher:
         self.sigterm_timeout_s = sigterm_timeout_s
         self._signals: list[int] = []
         self._running: list[_Running] = []
+        self._not_ready = ""  # a node that never wrote its ready file
 
     # -- output --------------------------------------------------------------
     def _say(self, text: str) -> None:
@@ -443,6 +472,24 @@ class Launcher:
                     clean = False
         return clean
 
+    def _wait_ready(self, r: _Running) -> bool:
+        """Wait for the node's ready file; False when it died, a signal came or it timed out
+        (then the node is stopped with the others: a timed-out one counts as dead)."""
+        ready = self.run_dir / r.node.spec.ready_file
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not ready.exists():
+            if self._signals or self._poll(r) is not None:
+                return False
+            if time.monotonic() > deadline:
+                self._say(f"node {r.node.name} wrote no {ready} within {READY_TIMEOUT_S:g} s: "
+                          f"the nodes after it would not find it; stopping")
+                self._not_ready = r.node.name
+                self._signals.append(signal.SIGTERM)
+                return False
+            time.sleep(POLL_INTERVAL_S)
+        self._say(f"{r.node.name} is ready ({ready.name})")
+        return True
+
     def _report_death(self, r: _Running) -> None:
         rc = r.returncode if r.returncode is not None else 0
         self._say(f"node {r.node.name} died: {describe_exit(rc)} (pid {r.process.pid})")
@@ -478,6 +525,8 @@ class Launcher:
                 return 1
             self._running.append(r)
             self._say(f"started {node.name} (pid {r.process.pid}), log: {r.log_path}")
+            if node.spec.ready_file and not self._wait_ready(r):
+                break
         if not self._signals:
             count = len(self._running)
             self._say(
@@ -517,6 +566,10 @@ class Launcher:
         if dead:
             names = ", ".join(r.node.name for r in dead)
             self._say(f"launch failed: {names} died; logs in {self.run_dir}")
+            return 1
+        if self._not_ready:
+            self._say(f"launch failed: {self._not_ready} never got ready; logs in "
+                      f"{self.run_dir}")
             return 1
         if not clean:
             self._say(f"all nodes stopped, not all cleanly; logs in {self.run_dir}")

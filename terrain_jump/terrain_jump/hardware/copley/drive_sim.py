@@ -28,6 +28,12 @@ driver with (:meth:`inject`): ``fault`` (a latched following error after a
 number of points taken: the drive disables and stops), ``drop_reply`` (one
 reply never sent), ``garble_reply`` (one reply replaced by noise) and
 ``stall`` (the drive stops answering for good).
+
+Camera: a simulated drive is also the rig's camera (:meth:`PvtDriveCore.take_camera_samples`,
+the :class:`~terrain_jump.hardware.interface.CameraSource` protocol): the ball's
+height above its rest height, z_r - z_r(rest), at each servo step of the plant,
+timed from the start of the move as the ``sim`` plugin's camera is. The launch
+profiles' drive-sim nodes publish these on /rod_track.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from terrain_jump.hardware.copley import protocol as p
+from terrain_jump.hardware.interface import CameraSamples
 from terrain_jump.params import ModelParams
 from terrain_jump.simulation.plant import Plant, SimulationError
 
@@ -53,6 +60,7 @@ FOLLOWING_ERROR = 1 << 9  # r0xa4 bit 9
 _TERMIOS_BAUDS = {getattr(termios, f"B{rate}"): rate for rate in p.SUPPORTED_BAUDS
                   if hasattr(termios, f"B{rate}")}
 SETTLE_S = 2.0  # [s] the plant is advanced this long after a move ends, then rests
+CAMERA_KEEP = 60_000  # camera samples kept when nobody takes them (a minute at 1 kHz)
 
 
 @dataclass
@@ -114,6 +122,17 @@ class PvtDriveCore:
         self._stalled = False
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
+        # (plant time, rod height above rest): written by the servo thread only.
+        self._camera: deque[tuple[float, float]] = deque(maxlen=CAMERA_KEEP)
+
+    def take_camera_samples(self) -> CameraSamples:
+        """The ball's heights above rest since the last call, timed from the move's start
+        (the plant's clock), one per servo step while the plant runs."""
+        samples = []
+        while self._camera:  # popleft is atomic: the servo thread may append meanwhile
+            samples.append(self._camera.popleft())
+        return CameraSamples(time_s=[s[0] for s in samples],
+                             rod_height_m=[s[1] for s in samples])
 
     def _start_threads(self, *targets: Callable[[], None]) -> None:
         for target in targets:
@@ -244,6 +263,9 @@ class PvtDriveCore:
                 plant.advance_to(target)
             except SimulationError:
                 plant.finish()
+            else:
+                rod_m = float(plant.state[2] - plant.rest_state[2])
+                self._camera.append((plant.time_s, rod_m))
         x = plant.state
         with self._lock:
             self._actual = (self._to_counts(float(x[0] - x[2])), float(x[1] - x[3]))

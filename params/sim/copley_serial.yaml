@@ -1,0 +1,21 @@
+# Profile sim-copley-serial: the copley driver over RS-232 ASCII against the simulated
+# drive on a pty. Applied after each node's own file (params/executor_node.yaml,
+# params/copley_drive_sim.yaml), before `terrain-jump launch ... --params FILE`.
+executor_node:
+  ros__parameters:
+    plugin: copley
+    copley:
+      transport: serial
+      # The drive-sim's symlink to its pty, in the run directory (both nodes run there).
+      port: copley_drive.pty
+      # [bit/s] opened at the drive's power-on 9600, switched with r0x90.
+      baud: 115200
+      counts_per_m: 1000000.0
+      # [ms] 10 ms segments: the 32-slot buffer holds 320 ms.
+      segment_ms: 10
+copley_drive_sim:
+  ros__parameters:
+    transport: serial
+    port_link: copley_drive.pty
+    baud: 9600
+    counts_per_m: 1000000.0
