@@ -26,7 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             f"executor_node = {PACKAGE}.executor_node:main",
-            # the lab drivers' simulated counterparts (launch profiles sim-copley-*, sim-ros2-control)
+            # the lab drivers' simulated counterparts (profiles sim-copley-*, sim-ros2-control)
             f"copley_drive_sim = {PACKAGE}.rig_sims:copley_drive_sim",
             f"sim_controller = {PACKAGE}.rig_sims:sim_controller",
         ],

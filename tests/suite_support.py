@@ -57,21 +57,25 @@ class Suite:
 
 def start_suite(tmp: Path, planner_params: dict[str, object], *,
                 ready_timeout_s: float = 60.0, env: dict[str, str] | None = None,
-                executor_params: dict[str, object] | None = None) -> Suite:
-    """Launch the sim suite with a planner_node override file; wait until it is ready.
-    ``env``: variables added to the fresh shell's environment (the nodes inherit them);
-    ``executor_params``: the executor_node's overrides (nested maps for a plugin's)."""
+                executor_params: dict[str, object] | None = None, profile: str = "sim",
+                other_params: dict[str, dict[str, object]] | None = None) -> Suite:
+    """Launch a suite profile (default sim) with a planner_node override file; wait until
+    the planner is ready. ``env``: variables added to the fresh shell's environment (the
+    nodes inherit them); ``executor_params``: the executor_node's overrides (nested maps for
+    a plugin's); ``other_params``: other nodes' overrides by node name."""
     import yaml
 
     override = tmp / "override.yaml"
     sections: dict[str, object] = {"planner_node": {"ros__parameters": dict(planner_params)}}
     if executor_params:
         sections["executor_node"] = {"ros__parameters": dict(executor_params)}
+    for node, values in (other_params or {}).items():
+        sections[node] = {"ros__parameters": dict(values)}
     override.write_text(yaml.safe_dump(sections), encoding="utf-8")
     out_path = tmp / "launch.out"
     with out_path.open("w") as out:
         proc = subprocess.Popen(
-            [str(TERRAIN_JUMP), "launch", "sim", "--params", str(override),
+            [str(TERRAIN_JUMP), "launch", profile, "--params", str(override),
              "--log-dir", str(tmp / "logs")],
             stdout=out, stderr=subprocess.STDOUT, env=bare_env() | (env or {}), text=True,
         )

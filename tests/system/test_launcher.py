@@ -60,14 +60,15 @@ def test_sim_is_the_default_profile_and_lists_the_planner_and_the_executor() -> 
         assert (REPO / "params" / node.params_file).is_file()
 
 
-def test_lab_profile_is_refused_until_the_copley_plugin_exists() -> None:
-    with pytest.raises(ProfileError) as err:
-        get_profile("lab")
-    assert str(err.value) == "the lab profile needs the copley hardware plugin, not yet available"
+def test_lab_profile_runs_the_planner_and_the_executor_and_needs_a_plugin_from_params() -> None:
+    profile = get_profile("lab")
+    assert [n.name for n in profile.nodes] == ["planner_node", "executor_node"]
+    assert profile.required_parameters == (("executor_node", "plugin"),)
 
 
 def test_unknown_profile_names_the_known_ones() -> None:
-    with pytest.raises(ProfileError, match=r"unknown profile 'nosuch'; known profiles: lab, sim"):
+    with pytest.raises(ProfileError,
+                       match=r"unknown profile 'nosuch'; known profiles: lab, sim, "):
         get_profile("nosuch")
 
 
@@ -432,8 +433,9 @@ def test_launch_help_explains_profiles_and_options() -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["nosuch"], "unknown profile 'nosuch'; known profiles: lab, sim"),
-        (["lab"], "the lab profile needs the copley hardware plugin, not yet available"),
+        (["nosuch"], "unknown profile 'nosuch'; known profiles: lab, sim, sim-copley-can, "
+         "sim-copley-serial, sim-ros2-control"),
+        (["lab"], "profile 'lab' needs --params FILE setting executor_node.plugin"),
         (
             ["--params", "/nonexistent/over.yaml"],
             "params file /nonexistent/over.yaml does not exist",
@@ -530,4 +532,8 @@ def test_the_planner_table_in_the_core_is_the_one_the_node_declares() -> None:
     from terrain_jump.ros.parameters import NODE_PARAMETERS
 
     assert planner_node.PlannerNode.PARAMETERS is NODE_PARAMETERS["planner_node"]
-    assert [n.executable for n in get_profile("sim").nodes] == list(NODE_PARAMETERS)
+    # every node of every profile has its table there (the launcher checks its files)
+    from terrain_jump.suite.profiles import PROFILES
+
+    executables = {n.executable for p in PROFILES.values() for n in p.nodes}
+    assert executables == set(NODE_PARAMETERS)
