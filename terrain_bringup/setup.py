@@ -22,6 +22,13 @@ if not Path("params/robot.yaml").is_file():
         "the repository's params/ directory (robot.yaml, terrains/, one file per node)"
     )
 
+# params/*.yaml (robot.yaml, one file per node), then each subdirectory's files
+# (terrains/, mismatch/, ...), each into the same place under share/.
+PARAMS_FILES = [(f"share/{PACKAGE}/params", sorted(glob("params/*.yaml")))] + [
+    (f"share/{PACKAGE}/params/{sub.name}", sorted(glob(f"params/{sub.name}/*.yaml")))
+    for sub in sorted(Path("params").iterdir()) if sub.is_dir()
+]
+
 setup(
     name=PACKAGE,
     version="0.1.0",
@@ -30,12 +37,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
-        # robot.yaml and the node files (planner_node.yaml, ...), then the terrains.
-        (f"share/{PACKAGE}/params", sorted(glob("params/*.yaml"))),
-        (f"share/{PACKAGE}/params/terrains", sorted(glob("params/terrains/*.yaml"))),
-        # the sim-* profiles' driver settings and the lab's file per driver
-        (f"share/{PACKAGE}/params/sim", sorted(glob("params/sim/*.yaml"))),
-        (f"share/{PACKAGE}/params/lab", sorted(glob("params/lab/*.yaml"))),
+        *PARAMS_FILES,
     ],
     install_requires=["setuptools"],
     zip_safe=True,
