@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import time
 import uuid
 from collections.abc import Callable, Iterator
 
@@ -186,3 +187,28 @@ def test_the_standalone_can_drive_process_jumps_over_udp_multicast(
     record = drive.close()
     assert record["underruns"] == 0 and len(record["points"]) == result.segments_sent
     assert record["hop_height_m"] == pytest.approx(plan.predicted_apex_height_m, abs=2e-3)
+
+
+def test_the_simulated_drive_is_the_rigs_camera(
+        rigid: ModelParams, plan: Plan, drive: SimulatedCopleyDrive) -> None:
+    """What the sim-copley-* profiles publish on /rod_track: the rod's rise above rest on
+    the move's clock. Its highest sample is at least the rod's rise at the plant's CoM
+    apex (hop_height_m; 1 ms frames, where the rod barely moves) and not much more (the
+    rod, riding on the body, may peak a little apart from the CoM)."""
+    component = active_component(rigid, drive.port, baud=115200)
+    result = Executor(component).execute(plan)
+    assert result.status is ExecutionStatus.SUCCEEDED, result.message
+    deadline = time.monotonic() + 30.0
+    while drive.plant.hop_height_m is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    component.shutdown()
+    samples = drive.take_camera_samples()
+    assert drive.take_camera_samples().time_s == []  # taken once
+    times = list(samples.time_s)
+    assert times == sorted(times) and 0.0 < times[0] < 0.01
+    # one frame per servo step (1 kHz) over the jump's command at least
+    assert len(times) >= 0.9 * plan.time[-1] * 1000
+    apex = drive.plant.hop_height_m
+    assert apex is not None
+    assert apex - 5e-5 <= max(samples.rod_height_m) <= apex + 1e-3
+    assert abs(samples.rod_height_m[0]) < 1e-3  # at rest when the move starts
