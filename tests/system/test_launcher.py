@@ -537,3 +537,70 @@ def test_the_planner_table_in_the_core_is_the_one_the_node_declares() -> None:
 
     executables = {n.executable for p in PROFILES.values() for n in p.nodes}
     assert executables == set(NODE_PARAMETERS)
+
+
+# --- ready files (the sim-* profiles' simulated drive before the executor) ------------
+
+
+#: A shell node's idle end: it exits 0 on SIGINT, as a node stopped cleanly does.
+IDLE = "trap 'exit 0' INT TERM; while :; do sleep 0.1; done"
+
+
+def _shell_node(name: str, script: str, ready_file: str = "") -> launcher.ResolvedNode:
+    spec = NodeSpec(name, "tests", "sh", f"{name}.yaml", ready_file=ready_file)
+    return launcher.ResolvedNode(spec, ["sh", "-c", script], [])
+
+
+def _run_launcher(tmp_path: Path, nodes: list[launcher.ResolvedNode], *,
+                  stop_when: Path | None = None, ready_timeout_s: float = 30.0) -> tuple[int, str]:
+    """Run a Launcher in this process; SIGINT it once ``stop_when`` exists."""
+    import io
+    import threading
+
+    out = io.StringIO()
+    run = launcher.Launcher(nodes, env=dict(os.environ), run_dir=tmp_path, out=out,
+                            sigint_timeout_s=5.0, ready_timeout_s=ready_timeout_s)
+    if stop_when is not None:
+        def stop() -> None:
+            deadline = time.monotonic() + 60.0
+            while not stop_when.exists() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            os.kill(os.getpid(), signal.SIGINT)
+
+        threading.Thread(target=stop, daemon=True).start()
+    return run.run(), out.getvalue()
+
+
+def test_nodes_after_a_ready_file_start_only_once_it_is_written(tmp_path: Path) -> None:
+    # "drive" writes its ready file after a while; "executor" records whether it was there
+    drive = _shell_node("drive", f"sleep 0.5; echo up > drive.ready; {IDLE}",
+                        ready_file="drive.ready")
+    executor = _shell_node("executor", f"cat drive.ready > seen.txt; {IDLE}")
+    code, out = _run_launcher(tmp_path, [drive, executor], stop_when=tmp_path / "seen.txt")
+    assert (tmp_path / "seen.txt").read_text() == "up\n", out
+    assert "drive is ready (drive.ready)" in out
+    assert out.index("drive is ready") < out.index("started executor")
+    assert code == 0, out
+
+
+def test_a_node_that_never_gets_ready_fails_the_launch_and_starts_nothing_after_it(
+    tmp_path: Path,
+) -> None:
+    drive = _shell_node("drive", IDLE, ready_file="drive.ready")
+    executor = _shell_node("executor", f"touch started; {IDLE}")
+    code, out = _run_launcher(tmp_path, [drive, executor], ready_timeout_s=1.0)
+    assert code == 1, out
+    assert f"node drive wrote no {tmp_path / 'drive.ready'} within 1 s" in out
+    assert "launch failed: drive never got ready" in out
+    assert "started executor" not in out and not (tmp_path / "started").exists()
+
+
+def test_a_node_that_dies_before_it_is_ready_is_reported_and_nothing_after_it_starts(
+    tmp_path: Path,
+) -> None:
+    drive = _shell_node("drive", "echo no pty here; exit 3", ready_file="drive.ready")
+    executor = _shell_node("executor", f"touch started; {IDLE}")
+    code, out = _run_launcher(tmp_path, [drive, executor])
+    assert code == 1, out
+    assert "node drive died: exited with code 3" in out and "no pty here" in out
+    assert not (tmp_path / "started").exists()

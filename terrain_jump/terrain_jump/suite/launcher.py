@@ -372,8 +372,10 @@ class Launcher:
         out: IO[str] | None = None,
         sigint_timeout_s: float = SIGINT_TIMEOUT_S,
         sigterm_timeout_s: float = SIGTERM_TIMEOUT_S,
+        ready_timeout_s: float = READY_TIMEOUT_S,
     ) -> None:
         self.nodes = list(nodes)
+        self.ready_timeout_s = ready_timeout_s
         self.env = dict(env)
         self.run_dir = run_dir
         self.out = out if out is not None else sys.stdout
@@ -476,12 +478,13 @@ class Launcher:
         """Wait for the node's ready file; False when it died, a signal came or it timed out
         (then the node is stopped with the others: a timed-out one counts as dead)."""
         ready = self.run_dir / r.node.spec.ready_file
-        deadline = time.monotonic() + READY_TIMEOUT_S
+        deadline = time.monotonic() + self.ready_timeout_s
         while not ready.exists():
             if self._signals or self._poll(r) is not None:
                 return False
             if time.monotonic() > deadline:
-                self._say(f"node {r.node.name} wrote no {ready} within {READY_TIMEOUT_S:g} s: "
+                self._say(f"node {r.node.name} wrote no {ready} within "
+                          f"{self.ready_timeout_s:g} s: "
                           f"the nodes after it would not find it; stopping")
                 self._not_ready = r.node.name
                 self._signals.append(signal.SIGTERM)
