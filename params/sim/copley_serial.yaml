@@ -4,6 +4,8 @@
 executor_node:
   ros__parameters:
     plugin: copley
+    # [s] above copley.reply_timeout_s: a late reply is the driver's error, not a stall.
+    watchdog_timeout_s: 1.0
     copley:
       transport: serial
       # The drive-sim's symlink to its pty, in the run directory (both nodes run there).
@@ -13,6 +15,10 @@ executor_node:
       counts_per_m: 1000000.0
       # [ms] 10 ms segments: the 32-slot buffer holds 320 ms.
       segment_ms: 10
+      # [s] The simulated drive is a Python process that also integrates the plant and
+      # runs DDS: on a loaded machine a reply can be late. Longer waits here (and the
+      # executor's watchdog above them); the buffer's 320 ms of lead still has to hold.
+      reply_timeout_s: 0.4
 copley_drive_sim:
   ros__parameters:
     transport: serial
