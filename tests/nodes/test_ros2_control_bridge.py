@@ -1,5 +1,5 @@
 """The ``ros2_control`` bridge over real DDS against a simulated joint_trajectory_controller
-(tests/ros2_control_sim.py, its own process, as a lab's controller_manager is): the
+(terrain_jump.ros.sim_controller, its own process, as a lab's controller_manager is): the
 conformance suite, an executor jump whose executed positions follow the plan's z_d, a
 controller that refuses the trajectory, a controller that is not there, use_action
 without control_msgs. ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE come from
@@ -42,7 +42,7 @@ from terrain_jump.ros.ros2_control_bridge import trajectory_message  # noqa: E40
 
 pytestmark = pytest.mark.ros
 
-SIM = Path(__file__).resolve().parents[1] / "ros2_control_sim.py"
+SIM = ("-m", "terrain_jump.ros.sim_controller")  # the controller's command line
 # Configure waits for DDS discovery (seconds on a loaded machine): the component's
 # watchdog must outlast it. Every other call of the bridge returns at once.
 WATCHDOG_S = 20.0
@@ -50,12 +50,12 @@ CONNECT_S = 10.0
 
 
 class ControllerProcess:
-    """tests/ros2_control_sim.py as its own process; :meth:`close` returns its record."""
+    """The simulated controller as its own process; :meth:`close` returns its record."""
 
     def __init__(self, directory: Path, *options: str) -> None:
         directory.mkdir(parents=True, exist_ok=True)
         self.record_path = directory / "controller-record.json"
-        argv = [sys.executable, str(SIM), "--record-file", str(self.record_path), *options]
+        argv = [sys.executable, *SIM, "--record-file", str(self.record_path), *options]
         self.process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                         text=True)
         assert self.process.stdout is not None
