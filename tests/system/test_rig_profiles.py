@@ -154,3 +154,39 @@ def test_every_sim_profile_resolves_with_its_files_checked() -> None:
         counterpart, executor = nodes[1], nodes[2]
         assert counterpart.spec.ready_file and executor.name == "executor_node"
         assert counterpart.params_files[1] == executor.params_files[1]
+
+
+def test_launch_lab_with_the_serial_lab_file_jumps_through_the_drive_it_names(
+    tmp_path: Path,
+) -> None:
+    """The lab's path: params/lab/copley_serial.yaml with copley.port at a drive (here the
+    standalone drive-sim's pty, which has no camera: success, no hop height)."""
+    drive = subprocess.Popen(
+        [str(TERRAIN_JUMP), "drive-sim", "--transport", "serial", "--terrain", "poppy_seeds"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=bare_env())
+    suite = None
+    try:
+        assert drive.stdout is not None
+        port = drive.stdout.readline().strip()
+        assert port.startswith("/dev/"), port
+        lab = yaml.safe_load((REPO / "params/lab/copley_serial.yaml").read_text())
+        values = lab["executor_node"]["ros__parameters"]
+        values["copley"]["port"] = port
+        suite = start_suite(tmp_path, {"cache_dir": str(tmp_path / "cache"),
+                                       "prefill_cache": False},
+                            profile="lab", executor_params=values)
+        suite.wait_ready("executor_node")
+        assert "with plugin 'copley'" in suite.node_log("executor_node")
+        result = subprocess.run(
+            [str(TERRAIN_JUMP), "jump", "--height", str(HEIGHT_M), "--terrain",
+             "poppy_seeds", "--json"],
+            capture_output=True, text=True, env=bare_env(), timeout=WAIT_S)
+        assert result.returncode == 0, result.stdout + result.stderr
+        s = json.loads(result.stdout)
+        assert s["success"] is True and s["missed_segments"] == 0, s
+        assert s["segments_sent"] > 100 and s["hop_height_m"] is None, s
+    finally:
+        if suite is not None:
+            stop_suite(suite)
+        drive.terminate()
+        drive.wait(timeout=30)
