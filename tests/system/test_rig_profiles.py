@@ -125,7 +125,7 @@ def test_every_lab_file_passes_the_launchers_check_and_names_its_driver() -> Non
     for path in LAB_FILES:
         nodes = launcher.resolve_nodes(lab, env=env, params_dir=REPO / "params",
                                        params_override=path, parameter_tables=NODE_PARAMETERS)
-        assert [n.name for n in nodes] == ["planner_node", "executor_node"]
+        assert [n.name for n in nodes] == ["planner_node", "executor_node", "observer_node"]
         values = yaml.safe_load(path.read_text())["executor_node"]["ros__parameters"]
         if path.name.startswith("copley"):
             assert values["plugin"] == "copley"
