@@ -4,12 +4,17 @@ the plan's target and prediction (``/jump_plan``).
 
 Camera samples whose time is not after the previous sample's (a batch out of
 order, a repeated batch) are skipped and counted.
+
+Several bags (``report_jump_bags``): each bag, or each bag directly inside a directory
+of bags, reported in turn; one that cannot be read or holds no flight is kept as a
+:class:`BagFailure` with its reason and the rest are still analysed.
 """
 
 from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,8 +22,9 @@ from typing import Any
 import numpy as np
 
 from terrain_jump import topics
+from terrain_jump.bags.errors import BagError
 from terrain_jump.bags.reader import bag_info, read_messages, require_topics
-from terrain_jump.observation.apex import ApexObservation, detect_apex
+from terrain_jump.observation.apex import ApexObservation, ObservationError, detect_apex
 
 
 @dataclass(frozen=True)
@@ -122,6 +128,91 @@ def report_jump_bag(bag: str | os.PathLike[str], *, top_fraction: float | None =
         series={"track_time_s": t[keep], "rod_height_m": h[keep],
                 **{f"actuator_{key}": np.concatenate(v) if v else np.zeros(0)
                    for key, v in actuator.items()}})
+
+
+def is_bag_dir(path: Path) -> bool:
+    """A directory that is itself a rosbag2 bag: it holds metadata.yaml or a storage file
+    (.mcap, .db3; a bag whose recorder was killed has no metadata.yaml yet)."""
+    if not path.is_dir():
+        return False
+    return (path / "metadata.yaml").is_file() or any(
+        p.suffix in (".mcap", ".db3") and p.is_file() for p in path.iterdir())
+
+
+def expand_bag_paths(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
+    """The bags named by ``paths``, in the order given: a bag directory is one bag; any
+    other directory stands for its immediate subdirectories that are bags, sorted by name.
+    A path that is neither (missing, a file, a directory without bags) is kept as it is,
+    so that reading it reports why it is not a bag."""
+    out: list[Path] = []
+    for given in paths:
+        path = Path(given)
+        if path.is_dir() and not is_bag_dir(path):
+            inner = sorted(p for p in path.iterdir() if is_bag_dir(p))
+            if inner:
+                out.extend(inner)
+                continue
+        out.append(path)
+    return out
+
+
+@dataclass(frozen=True)
+class BagFailure:
+    """A bag that gave no report: ``unreadable`` (not a bag, corrupt, of another robot) or
+    ``no_apex`` (readable, but its tracking holds no flight to fit)."""
+
+    bag: Path
+    reason: str  # "unreadable" | "no_apex"
+    message: str
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {"bag": str(self.bag), "reason": self.reason, "error": self.message}
+
+
+@dataclass(frozen=True)
+class JumpReportSet:
+    """The reports of several jump bags (target vs achieved) and the bags that gave none."""
+
+    reports: list[JumpReport]
+    failures: list[BagFailure]
+
+    @property
+    def readable_count(self) -> int:
+        """Bags that could be read (with or without an apex in them)."""
+        return len(self.reports) + sum(f.reason == "no_apex" for f in self.failures)
+
+    def summary(self) -> dict[str, Any]:
+        """Count, mean and mean absolute of achieved - target over the jumps with a target
+        (a bag without its plan has none) [m]."""
+        errors = [e for r in self.reports
+                  if (e := r.as_dict()["achieved_minus_target_m"]) is not None]
+        return {
+            "bags": len(self.reports) + len(self.failures), "analysed": len(self.reports),
+            "failed": len(self.failures), "with_target": len(errors),
+            "mean_error_m": float(np.mean(errors)) if errors else None,
+            "mean_abs_error_m": float(np.mean(np.abs(errors))) if errors else None}
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``jumps`` (each a :meth:`JumpReport.as_dict`), ``failed``, ``summary``."""
+        return {"jumps": [r.as_dict() for r in self.reports],
+                "failed": [f.as_dict() for f in self.failures], "summary": self.summary()}
+
+
+def report_jump_bags(paths: Sequence[str | os.PathLike[str]]) -> JumpReportSet:
+    """:func:`report_jump_bag` on each bag of ``paths`` (see :func:`expand_bag_paths`); a bag
+    that fails is recorded with its reason and the others are still analysed."""
+    reports: list[JumpReport] = []
+    failures: list[BagFailure] = []
+    for bag in expand_bag_paths(paths):
+        try:
+            reports.append(report_jump_bag(bag))
+        except BagError as exc:
+            failures.append(BagFailure(bag, "unreadable", str(exc)))
+        except ObservationError as exc:
+            failures.append(BagFailure(
+                bag, "no_apex", f"no apex in {topics.ROD_TRACK_TOPIC}: {exc}"))
+    return JumpReportSet(reports, failures)
 
 
 def plot_jump_report(report: JumpReport, path: str | os.PathLike[str]) -> Path:

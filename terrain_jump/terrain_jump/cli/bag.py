@@ -6,8 +6,10 @@
                                           to its last complete chunk (metadata rebuilt; the
                                           damaged file kept as <name>.mcap.damaged)
     terrain-jump bag play BAG [--rate R] [--topics T ...] [--loop] [--start-offset S]
-                                          republished with the recorded timing and QoS
-                                          on this shell's ROS_DOMAIN_ID (as ros2 bag play)
+                          [--clock [HZ]]  republished with the recorded timing and QoS
+                                          on this shell's ROS_DOMAIN_ID (as ros2 bag play);
+                                          --clock also publishes the bag's time as played
+                                          on /clock at HZ (default 40, as ros2 bag play)
 
 A bag that cannot be read (missing, corrupt, cut short, of another robot) is bad
 input: one line on stderr, exit 2.
@@ -23,10 +25,14 @@ from typing import Any
 from terrain_jump.bags.errors import BagError
 from terrain_jump.bags.reader import bag_info, format_info
 from terrain_jump.bags.repair import repair_bag
-from terrain_jump.cli.args import positive_float
+from terrain_jump.cli.args import positive_float, positive_float_at_most
 from terrain_jump.cli.exits import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, report_error
 
 PROG = "terrain-jump bag"
+#: ``--clock`` without a value: ros2 bag play's default in Jazzy.
+DEFAULT_CLOCK_RATE_HZ = 40.0
+#: Beyond this a /clock stream only loads the graph (ros2_control runs at 1 kHz).
+MAX_CLOCK_RATE_HZ = 10_000.0
 
 
 def add_parser(subparsers: Any) -> None:
@@ -63,6 +69,11 @@ def add_parser(subparsers: Any) -> None:
     play.add_argument("--loop", action="store_true", help="play again and again")
     play.add_argument("--start-offset", type=non_negative_float, default=0.0, metavar="S",
                       help="skip the bag's first S seconds")
+    play.add_argument("--clock", type=positive_float_at_most(MAX_CLOCK_RATE_HZ, "Hz"),
+                      nargs="?", const=DEFAULT_CLOCK_RATE_HZ, default=0.0, metavar="HZ",
+                      help="also publish rosgraph_msgs/Clock on /clock at HZ (default "
+                      f"{DEFAULT_CLOCK_RATE_HZ:g}, as ros2 bag play): the bag's time as "
+                      "played, for nodes with use_sim_time")
     play.add_argument("--json", action="store_true", help="one JSON object on stdout at the end")
     play.set_defaults(func=run_play)
     bag.set_defaults(func=lambda args: report_error(
@@ -126,7 +137,8 @@ def run_play(args: argparse.Namespace) -> int:
 
     try:
         result = play_bag(args.bag, rate=args.rate, topic_names=args.topics,
-                          start_offset_s=args.start_offset, loop=args.loop)
+                          start_offset_s=args.start_offset, loop=args.loop,
+                          clock_rate_hz=args.clock)
     except BagError as exc:
         return report_error(f"{PROG} play", str(exc), EXIT_USAGE)
     except KeyboardInterrupt:
@@ -134,10 +146,13 @@ def run_play(args: argparse.Namespace) -> int:
         return EXIT_INTERRUPTED
     if args.json:
         print(json.dumps({"bag": args.bag, "published": result.published,
-                          "skipped": result.skipped, "loops": result.loops}, indent=2))
+                          "skipped": result.skipped, "loops": result.loops,
+                          "clock_published": result.clock_published}, indent=2))
     else:
         total = sum(result.published.values())
         print(f"{args.bag}: published {total} messages on {len(result.published)} topics")
         for topic, why in result.skipped.items():
             print(f"  skipped {topic}: {why}")
+        if args.clock:
+            print(f"  /clock: {result.clock_published} messages at {args.clock:g} Hz")
     return EXIT_OK

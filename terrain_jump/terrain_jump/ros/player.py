@@ -8,6 +8,13 @@ are) when its log time, relative to the first played message, divided by
 ``rate`` has passed on the wall clock. ``start_offset_s`` skips the bag's first
 seconds; ``loop`` plays it again from there until stopped.
 
+``clock_rate_hz`` > 0 also publishes ``rosgraph_msgs/Clock`` on ``/clock`` at that
+rate, as ``ros2 bag play --clock`` does: the bag's recorded time as played (its
+start plus ``start_offset_s``, advancing ``rate`` times as fast as the wall clock,
+back to the start on each loop), so nodes with ``use_sim_time`` follow the bag.
+It is published best-effort, keep last 1 (rclcpp's ClockQoS, what a time source
+subscribes with).
+
 Message classes come from the installed interface packages by their type names
 (``pkg/msg/Type``; an action part ``pkg/action/Name_Result`` is ``Name.Result``);
 a topic whose type is not installed here is skipped and named in ``skipped``.
@@ -16,6 +23,7 @@ a topic whose type is not installed here is skipped and named in ``skipped``.
 from __future__ import annotations
 
 import importlib
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -78,19 +86,74 @@ class PlayResult:
     published: dict[str, int] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)  # topic -> why
     loops: int = 0
+    clock_published: int = 0  # /clock messages (with clock_rate_hz > 0)
+
+
+CLOCK_TOPIC = "/clock"
+#: What ``ros2 bag play --clock`` without a value publishes at (Jazzy).
+DEFAULT_CLOCK_RATE_HZ = 40.0
+
+
+class _ClockPublisher:
+    """/clock at a fixed rate from a thread: the bag time mapped from the wall clock."""
+
+    def __init__(self, node: Any, rate_hz: float, playback_rate: float) -> None:
+        # by name: rosgraph_msgs has no type information (mypy.ini names the others)
+        Clock = importlib.import_module("rosgraph_msgs.msg").Clock  # noqa: N806
+
+        self._clock_cls = Clock
+        self._pub = node.create_publisher(
+            Clock, CLOCK_TOPIC, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._period_s = 1.0 / rate_hz
+        self._rate = playback_rate
+        self._lock = threading.Lock()
+        self._origin: tuple[float, int] | None = None  # (wall monotonic s, bag ns)
+        self._stop = threading.Event()
+        self.published = 0
+        self._thread = threading.Thread(target=self._run, name="bag_clock", daemon=True)
+        self._thread.start()
+
+    def restart(self, wall_s: float, bag_ns: int) -> None:
+        """Bag time ``bag_ns`` is at ``wall_s`` (time.monotonic) from now on."""
+        with self._lock:
+            self._origin = (wall_s, bag_ns)
+
+    def _run(self) -> None:
+        next_s = time.monotonic()
+        while not self._stop.is_set():
+            with self._lock:
+                origin = self._origin
+            if origin is not None:
+                now_ns = origin[1] + int((time.monotonic() - origin[0]) * self._rate * 1e9)
+                msg = self._clock_cls()
+                msg.clock.sec, msg.clock.nanosec = divmod(now_ns, 1_000_000_000)
+                self._pub.publish(msg)
+                self.published += 1
+            next_s += self._period_s
+            # a late tick is skipped rather than caught up in a burst
+            next_s = max(next_s, time.monotonic())
+            self._stop.wait(next_s - time.monotonic())
+
+    def close(self) -> None:
+        """Stop publishing."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
 
 
 def play_bag(bag: str | Path, *, rate: float = 1.0, topic_names: Sequence[str] | None = None,
              start_offset_s: float = 0.0, loop: bool = False,
              should_stop: Callable[[], bool] = lambda: False,
-             discovery_wait_s: float = 1.0, domain: int | None = None) -> PlayResult:
+             discovery_wait_s: float = 1.0, domain: int | None = None,
+             clock_rate_hz: float = 0.0) -> PlayResult:
     """Republish ``bag`` (see the module). BagError for a bag that cannot be read or a
     topic that is not in it; returns when the bag (each loop) is played or on
-    ``should_stop()``."""
+    ``should_stop()``. ``clock_rate_hz`` > 0 publishes /clock at that rate (0: none)."""
     if not rate > 0.0:
         raise BagError(f"--rate must be > 0, got {rate}")
     if not start_offset_s >= 0.0:
         raise BagError(f"--start-offset must be >= 0, got {start_offset_s}")
+    if not (clock_rate_hz >= 0.0 and clock_rate_hz != float("inf")):
+        raise BagError(f"--clock must be a finite rate > 0 Hz, got {clock_rate_hz}")
     info = bag_info(bag)
     present = {t.name: t for t in info.topics}
     wanted = list(topic_names) if topic_names else list(present)
@@ -99,6 +162,7 @@ def play_bag(bag: str | Path, *, rate: float = 1.0, topic_names: Sequence[str] |
         raise MissingTopicError(f"{bag} has no topic {', '.join(missing)} (it has: "
                                 f"{', '.join(sorted(present))})")
     result = PlayResult()
+    clock: _ClockPublisher | None = None
     context = Context()
     rclpy.init(context=context, domain_id=domain_id() if domain is None else domain,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -118,8 +182,12 @@ def play_bag(bag: str | Path, *, rate: float = 1.0, topic_names: Sequence[str] |
         # Subscribers must match before the first message, or volatile topics lose it.
         time.sleep(discovery_wait_s)
         start_ns = info.start_time_ns + int(start_offset_s * 1e9)
+        if clock_rate_hz > 0.0:
+            clock = _ClockPublisher(node, clock_rate_hz, rate)
         while True:
             wall0 = time.monotonic()
+            if clock is not None:
+                clock.restart(wall0, start_ns)
             for item in read_messages(bag, list(publishers), decode=False):
                 if item.log_time_ns < start_ns:
                     continue
@@ -134,7 +202,14 @@ def play_bag(bag: str | Path, *, rate: float = 1.0, topic_names: Sequence[str] |
             if not loop or should_stop():
                 break
         time.sleep(0.2)  # let the last messages leave before the node goes
+        if clock is not None:
+            clock.close()
+            result.clock_published = clock.published
+            clock = None
         node.destroy_node()
         return result
     finally:
+        if clock is not None:
+            clock.close()
+            result.clock_published = clock.published
         rclpy.shutdown(context=context)
