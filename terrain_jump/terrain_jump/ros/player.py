@@ -179,11 +179,11 @@ def play_bag(bag: str | Path, *, rate: float = 1.0, topic_names: Sequence[str] |
             publishers[name] = node.create_publisher(
                 cls, name, qos_from_bag(topic.offered_qos_profiles))
             result.published[name] = 0
+        if clock_rate_hz > 0.0:  # silent until the playback starts
+            clock = _ClockPublisher(node, clock_rate_hz, rate)
         # Subscribers must match before the first message, or volatile topics lose it.
         time.sleep(discovery_wait_s)
         start_ns = info.start_time_ns + int(start_offset_s * 1e9)
-        if clock_rate_hz > 0.0:
-            clock = _ClockPublisher(node, clock_rate_hz, rate)
         while True:
             wall0 = time.monotonic()
             if clock is not None:

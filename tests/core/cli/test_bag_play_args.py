@@ -18,6 +18,12 @@ TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
         (["{missing}", "--rate", "0"], "--rate"),
         (["{missing}", "--start-offset", "-1"], "--start-offset"),
         (["{file}"], "is not a bag directory"),
+        (["{missing}", "--clock", "0"], "--clock"),
+        (["{missing}", "--clock", "-40"], "--clock"),
+        (["{missing}", "--clock", "nan"], "--clock"),
+        (["{missing}", "--clock", "inf"], "--clock"),
+        (["{missing}", "--clock", "fast"], "--clock"),
+        (["{missing}", "--clock", "1e6"], "at most 10000 Hz"),
     ],
 )
 def test_bag_play_refuses_bad_input(tmp_path: Path, args: list[str], message: str) -> None:
@@ -28,3 +34,13 @@ def test_bag_play_refuses_bad_input(tmp_path: Path, args: list[str], message: st
     assert result.returncode == 2, result.stdout + result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+def test_clock_takes_an_optional_rate_as_ros2_bag_play() -> None:
+    from terrain_jump.cli.main import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["bag", "play", "b"]).clock == 0.0  # no /clock
+    assert parser.parse_args(["bag", "play", "b", "--clock"]).clock == 40.0  # Jazzy's default
+    assert parser.parse_args(["bag", "play", "b", "--clock", "250"]).clock == 250.0
+    assert parser.parse_args(["bag", "play", "b", "--clock", "--loop"]).clock == 40.0
