@@ -72,7 +72,9 @@ def add_parser(subparsers: Any) -> None:
     report = subparsers.add_parser(
         "report", help="the apex of a recorded jump, re-detected from its tracking or frames",
         description="A jump bag of the suite: re-detect the apex from /rod_track and compare "
-        "it with the recorded /apex and the plan's target and prediction. With --image-topic: "
+        "it with the recorded /apex and the plan's target and prediction; several bags (or "
+        "directories of bags) give a table of target vs achieved and its summary, and "
+        "--plot FILE.png one figure per jump (FILE_1.png, ...). With --image-topic (one bag): "
         "run the built-in white-ball tracker and the ballistic apex fit on the camera frames "
         "(sensor_msgs/Image, mono8 or rgb8) of any rosbag2 bag (MCAP or SQLite) and report "
         "the apex height above the rest height seen before motion. Exit code: 0 found, 1 no "
