@@ -12,11 +12,23 @@
   Dask execution with identical results, per-group statistics and the summary files
   and figures (:func:`run_campaign`, :func:`summarise`, :func:`write_outputs`).
 
-Still to come (experiments issue): the campaign's ROS runner (the real pipeline, one
-bag per jump) and calibration of terrain and drive parameters from bags. Errors:
-:class:`~terrain_jump.analysis.campaign.CampaignError`.
+* :mod:`~terrain_jump.analysis.calibration`: ``calibrate(jumps, params, names)`` ->
+  ``CalibrationResult``: terrain or drive parameters fitted by least squares to the
+  apexes of recorded jump bags (``load_calibration_jump``, ``find_bags``), with
+  standard errors and residuals, written as a new terrain profile (``write_profile``).
+
+The campaign's ROS runner (the real pipeline) lives in ``terrain_jump.ros``. Errors:
+:class:`~terrain_jump.analysis.campaign.CampaignError`,
+:class:`~terrain_jump.analysis.calibration.CalibrationError`.
 """
 
+from terrain_jump.analysis.calibration import (
+    CalibrationError,
+    CalibrationJump,
+    CalibrationResult,
+    calibrate,
+    load_calibration_jump,
+)
 from terrain_jump.analysis.campaign import (
     CampaignError,
     CampaignResult,
@@ -32,6 +44,9 @@ from terrain_jump.analysis.campaign import (
 )
 
 __all__ = [
+    "CalibrationError",
+    "CalibrationJump",
+    "CalibrationResult",
     "CampaignError",
     "CampaignResult",
     "CampaignSpec",
@@ -39,7 +54,9 @@ __all__ = [
     "Job",
     "JumpRecord",
     "JumpRunner",
+    "calibrate",
     "execute_jobs",
+    "load_calibration_jump",
     "run_campaign",
     "summarise",
     "write_outputs",

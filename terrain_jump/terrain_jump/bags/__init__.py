@@ -10,7 +10,8 @@ Exports:
 * ``repair``: ``repair_bag()`` for a bag whose recorder was killed;
 * ``naming``: ``bag_name()`` / ``parse_bag_name()`` (time-sortable, plan, terrain, target);
 * ``types``: ``bag_typestore()`` (Jazzy + terrain_msgs from its .msg texts);
-* ``messages``: CDR from the core's dataclasses (tests, offline tools);
+* ``messages``: CDR from the core's dataclasses (tests, offline tools), and
+  ``plan_from_message()`` (a decoded JumpPlan back to a ``Plan``);
 * ``errors``: ``BagError`` and its subclasses;
 * ``bench``: ``bench_recording()`` (messages/s and headroom over a jump's stream);
 * ``recorder``: ``JumpRecorder`` (the observer's: pre-roll ring buffer, one bag per

@@ -100,6 +100,34 @@ def plan_cdr(plan: Plan, *, typestore: Any | None = None) -> bytes:
     return serialize(topics.JUMP_PLAN_TYPE, fields, typestore=store)
 
 
+def plan_from_message(message: Any) -> Plan:
+    """A decoded ``JumpPlan`` (from a bag) as a core ``Plan``: the inverse of
+    :func:`plan_cdr` (fields matched by name, with or without their unit suffix).
+    Raises BagError when a field a plan needs is missing."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(Plan):
+        name = f.name
+        if not hasattr(message, name):
+            name = next((name[: -len(s)] for s in _UNIT_SUFFIXES
+                         if name.endswith(s) and hasattr(message, name[: -len(s)])), name)
+        if f.name == "stamp_unix_s":
+            stamp_msg = getattr(message, "stamp", None)
+            values[f.name] = (0.0 if stamp_msg is None
+                              else stamp_msg.sec + stamp_msg.nanosec * 1e-9)
+            continue
+        if not hasattr(message, name):
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise BagError(f"a JumpPlan message without the field {name!r}")
+            continue
+        value = getattr(message, name)
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        elif isinstance(value, list):
+            value = [v.item() if isinstance(v, np.generic) else v for v in value]
+        values[f.name] = value
+    return Plan(**values)
+
+
 def apex_cdr(observation: ApexObservation, *, stamp_ns: int, target_apex_height_m: float = 0.0,
              typestore: Any | None = None) -> bytes:
     """An ``ApexObservation`` as its message."""

@@ -41,6 +41,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "terrain_jump.cli.plan",
     "terrain_jump.cli.sweep",
     "terrain_jump.cli.campaign",
+    "terrain_jump.cli.calibrate",
     "terrain_jump.cli.reach",
     "terrain_jump.cli.bench",
     "terrain_jump.cli.launch",
