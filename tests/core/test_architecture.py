@@ -38,7 +38,8 @@ ALLOWED: dict[str, set[str]] = {
     "observation": set(),
     "bags": {"observation"},
     "analysis": {"planning", "simulation", "observation", "bags", "plots"},
-    "ros": {"planning", "simulation", "suite", "hardware", "execution", "observation", "bags"},
+    "ros": {"planning", "simulation", "suite", "hardware", "execution", "observation", "bags",
+            "analysis"},
     "cli": {"planning", "simulation", "plots", "suite", "ros", "hardware", "execution",
             "observation", "bags", "analysis"},
 }

@@ -3,8 +3,11 @@ exec terrain, height and repeat, resumable, summarised in a CSV, a JSON and figu
 
 ``--fast`` runs it offline (planner and simulator in-process, no ROS) over local
 processes (``--workers``, default: one per core) or a Dask cluster (``--scheduler``).
-The ROS pipeline mode (planner, executor and observer nodes, one bag per jump) is not
-wired yet: without ``--fast`` the command says so and exits 2.
+Without ``--fast`` every jump goes through the real pipeline: the command starts a
+sim suite of its own (planner, executor with the sim rig on the exec terrain, observer
+writing one bag per jump into OUT/bags) per exec terrain, on $ROS_DOMAIN_ID or a free
+run-specific domain (:class:`terrain_jump.ros.campaign_runner.RosRunner`); the jumps
+run one at a time, and a jump whose bag has gone is run again on resume.
 """
 
 from __future__ import annotations
@@ -28,9 +31,6 @@ DEFAULT_TERRAINS = "rigid,poppy_seeds"
 DEFAULT_HEIGHTS = "0.03:0.10:0.01"
 DEFAULT_OUT = Path("out/campaign")
 MAX_WORKERS = 256
-NOT_WIRED = ("the ROS pipeline mode (planner, executor and observer nodes, one bag per "
-             "jump) arrives with the observer and is not wired yet; run the same campaign "
-             "offline with --fast")
 
 
 def _terrain_list(text: str) -> list[str]:
@@ -177,7 +177,10 @@ def run_campaign_command(args: argparse.Namespace) -> int:
     except TerrainJumpError as exc:
         return report_error(PROG, str(exc))
     if not args.fast:
-        return report_error(PROG, NOT_WIRED)
+        if args.scheduler is not None or (args.workers or 1) > 1:
+            return report_error(PROG, "--workers and --scheduler are for --fast: the ROS "
+                                "mode runs its jumps one at a time on its suite's one rig")
+        return _run_ros(args, spec, run_campaign, write_outputs, error_table, CampaignError)
     workers = args.workers or os.cpu_count() or 1
 
     def progress(done: int, total: int, record: Any) -> None:
@@ -192,6 +195,53 @@ def run_campaign_command(args: argparse.Namespace) -> int:
         print(f"{PROG}: interrupted; the finished jumps are in {args.out}/jumps.jsonl, "
               f"the same command runs the rest", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
+    return _report(args, result, write_outputs, error_table)
+
+
+def _progress(done: int, total: int, record: Any) -> None:
+    print(_progress_line(done, total, record), file=sys.stderr, flush=True)
+
+
+def _run_ros(args: argparse.Namespace, spec: Any, run_campaign: Any, write_outputs: Any,
+             error_table: Any, campaign_error: type[Exception]) -> int:
+    """The campaign through the real pipeline (a sim suite of its own)."""
+    from terrain_jump.cli.exits import ros_domain_problem
+    from terrain_jump.suite import workspace
+
+    problem = ros_domain_problem()
+    if problem:
+        return report_error(PROG, problem)
+    try:
+        workspace.ensure_ros_environment()  # re-executes this process when needed
+    except workspace.WorkspaceNotBuiltError as exc:
+        return report_error(PROG, str(exc))
+    from terrain_jump.ros.campaign_runner import RosRunner
+    from terrain_jump.ros.harness import free_domain_id
+
+    domain, note = free_domain_id(None)
+    if domain is None:
+        return report_error(PROG, note)
+    if note:
+        print(f"{PROG}: {note}", file=sys.stderr, flush=True)
+    try:
+        runner = RosRunner(args.out, domain, spec.mismatch, args.nodes, spec.params_dir)
+    except campaign_error as exc:
+        return report_error(PROG, str(exc))
+    try:
+        result = run_campaign(spec, args.out, runner=runner, progress=_progress)
+    except campaign_error as exc:
+        return report_error(PROG, str(exc))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; the finished jumps are in {args.out}/jumps.jsonl, "
+              f"the same command runs the rest", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+    finally:
+        runner.close()
+    return _report(args, result, write_outputs, error_table)
+
+
+def _report(args: argparse.Namespace, result: Any, write_outputs: Any,
+            error_table: Any) -> int:
     summary = write_outputs(result, args.out, figures=not args.no_figures)
     if args.json:
         print(json.dumps(summary, indent=1))

@@ -346,6 +346,21 @@ class ExecuteJumpClient:
                and time.monotonic() < camera_deadline):
             self._executor.spin_once(timeout_sec=0.05)
 
+    def wait_for_observer(self, timeout_s: float, *,
+                          should_stop: Callable[[], bool] | None = None) -> None:
+        """Wait until an observer publishes /apex and /jump_bag (NoServiceError after
+        ``timeout_s``): a goal sent before would find no observer, and get no bag."""
+        deadline = time.monotonic() + timeout_s
+        while (self._apex_sub.get_publisher_count() == 0
+               or self._bag_sub.get_publisher_count() == 0):
+            if should_stop is not None and should_stop():
+                raise NoServiceError("stopped while waiting for the observer")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise NoServiceError(f"no observer publishes {topics.APEX_TOPIC} and "
+                                     f"{topics.JUMP_BAG_TOPIC} on ROS_DOMAIN_ID={self.domain}")
+            self._executor.spin_once(timeout_sec=min(0.1, left))
+
     def goal(
         self, plan: JumpPlan | None = None, *, plan_id: str = "", dry_run: bool = False,
         allow_other_rig: bool = False, plugin: str = "",

@@ -76,12 +76,28 @@ def test_an_out_that_is_a_file_exits_2(cli, tmp_path: Path) -> None:
     assert target.read_text() == "x"
 
 
-def test_without_fast_it_says_the_ros_mode_is_not_wired(cli, tmp_path: Path) -> None:
+def test_the_ros_mode_refuses_workers_and_unsupported_mismatch(cli, tmp_path: Path) -> None:
+    """The ROS mode runs one rig: no workers, no cluster; and its sim rig cannot apply a
+    camera noise or a robot parameter's mismatch. Refused before anything starts."""
     out = tmp_path / "out"
-    code, stdout, stderr = cli("campaign", "--out", str(out), "--heights", "0.05")
+    code, stdout, stderr = cli("campaign", "--out", str(out), "--heights", "0.05",
+                               "--workers", "2")
     assert code == 2 and stdout == ""
-    assert "arrives with the observer" in stderr and "--fast" in stderr
+    assert "--workers and --scheduler are for --fast" in stderr
     assert not out.exists()
+    from terrain_jump.analysis.campaign import CampaignError
+    from terrain_jump.ros.campaign_runner import check_mismatch, sim_parameters
+    from terrain_jump.simulation.mismatch import parse_mismatch
+
+    with pytest.raises(CampaignError, match="camera_noise_m"):
+        check_mismatch(parse_mismatch({"camera_noise_m": 0.0005}))
+    with pytest.raises(CampaignError, match="robot.spring_stiffness_n_per_m"):
+        check_mismatch(parse_mismatch({"robot.k": 1.1}))
+    check_mismatch(parse_mismatch({"terrain.b": {"uniform": [0.8, 1.2]}, "drive.P_P": 1.1}))
+    factors = {"terrain.drag_factor": 1.2, "drive.position_gain_per_s": 0.9}
+    assert sim_parameters(factors, granular=True) == {
+        "terrain_drag_scale": 1.2, "drive_position_gain_scale": 0.9}
+    assert sim_parameters(factors, granular=False) == {"drive_position_gain_scale": 0.9}
 
 
 def test_a_small_fast_campaign_runs_and_resumes(cli, tmp_path: Path) -> None:
