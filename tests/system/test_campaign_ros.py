@@ -37,7 +37,7 @@ def own_domain() -> int:
 def campaign(out: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [str(TERRAIN_JUMP), "campaign", "--plan-terrains", "poppy_seeds", "--exec-terrains",
-         "poppy_seeds", "--heights", "0.04,0.06", "--out", str(out), "--no-figures", "--json"],
+         "poppy_seeds", "--heights", "0.04,0.06", "--out", str(out), "--json"],
         capture_output=True, text=True, env=bare_env(own_domain()), timeout=TIMEOUT_S)
 
 
@@ -60,6 +60,12 @@ def test_a_ros_campaign_records_a_bag_per_jump_and_resumes(tmp_path: Path) -> No
             jump["achieved_apex_height_m"])
         assert info.jump["target_apex_height_m"] == pytest.approx(jump["target_apex_height_m"])
     assert len({j["bag"] for j in jumps}) == 2
+    # Fig. 6 from the measured stroke in the bags: the actuator extends in the launch.
+    assert (out / "fig6_motor_trajectories.png").is_file()
+    journal = [json.loads(line)["record"] for line in (out / "jumps.jsonl").open()]
+    for record in journal:
+        stroke = record["trajectory"]["stroke_m"]
+        assert len(stroke) >= 10 and max(stroke) > 0.01
     # Resume: both bags are there, so nothing runs again (and no new bag appears).
     second = campaign(out)
     assert second.returncode == 0, second.stderr[-3000:]

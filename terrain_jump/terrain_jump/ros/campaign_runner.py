@@ -32,17 +32,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
 import yaml
 
-from terrain_jump.analysis.campaign import CampaignError, Job, JumpRecord
+from terrain_jump import topics
+from terrain_jump.analysis.campaign import TRAJECTORY_POINTS, CampaignError, Job, JumpRecord
 from terrain_jump.bags.errors import BagError
-from terrain_jump.bags.reader import bag_info
+from terrain_jump.bags.reader import bag_info, read_messages
 from terrain_jump.errors import TerrainJumpError
 from terrain_jump.hardware.sim import MISMATCH_FACTORS
 from terrain_jump.params import load_model_params
 from terrain_jump.simulation.mismatch import MismatchSpec, apply_scale_factors
 
-__all__ = ["RosRunner", "check_mismatch", "sim_parameters"]
+__all__ = ["RosRunner", "check_mismatch", "measured_stroke", "sim_parameters"]
 
 # Canonical mismatch key -> the sim rig's parameter that scales it.
 _SIM_PARAMETER = {canonical: name for name, canonical in MISMATCH_FACTORS.items()}
@@ -51,6 +53,32 @@ STOP_TIMEOUT_S = 60.0
 OBSERVER_SETTLE_S = 2.0  # the observer's subscriptions matching the executor's topics
 JUMP_TIMEOUT_S = 120.0  # a whole jump and its bag (a sim rig paced on the wall clock)
 OBSERVER_WAIT_S = 10.0  # for /apex and /jump_bag after the result
+
+
+def measured_stroke(bag: str | os.PathLike[str], end_s: float) -> dict[str, list[float]] | None:
+    """The measured actuator stroke (z_m - z_r) of a jump's bag from /actuator_state,
+    to ``end_s`` (the apex: the launch, as the paper's Fig. 6 shows it), thinned as the
+    fast runner's; None when the bag has none."""
+    times: list[float] = []
+    strokes: list[float] = []
+    try:
+        for item in read_messages(bag, [topics.ACTUATOR_STATE_TOPIC]):
+            times.extend(float(v) for v in item.message.time)
+            strokes.extend(float(v) for v in item.message.actuator_position)
+    except (BagError, OSError):
+        return None
+    if len(times) < 2:
+        return None
+    t = np.asarray(times)
+    order = np.argsort(t, kind="stable")
+    t, z = t[order], np.asarray(strokes)[order]
+    keep = np.concatenate(([True], np.diff(t) > 0.0)) & (t <= end_s)
+    t, z = t[keep], z[keep]
+    if len(t) > TRAJECTORY_POINTS:
+        grid = np.linspace(t[0], t[-1], TRAJECTORY_POINTS)
+        z, t = np.interp(grid, t, z), grid
+    return {"time_s": [round(float(v), 6) for v in t],
+            "stroke_m": [round(float(v), 7) for v in z]}
 
 
 def check_mismatch(mismatch: MismatchSpec) -> None:
@@ -231,7 +259,9 @@ class RosRunner:
             predicted_apex_height_m=plan.predicted_apex_height_m,
             achieved_apex_height_m=float(outcome.observed_apex.apex_height),
             true_apex_height_m=None, bag=str(outcome.bag),
-            wall_time_s=time.perf_counter() - start)
+            wall_time_s=time.perf_counter() - start,
+            trajectory=measured_stroke(outcome.bag,
+                                       float(outcome.observed_apex.apex_time)))
 
     def record_is_complete(self, record: JumpRecord) -> bool:
         """A journaled "ok" record stands while its bag is there and whole (a bag that
