@@ -212,3 +212,19 @@ def _dummy_jump(tmp_path: Path) -> CalibrationJump:
     plan = Plan("p", "rigid", 0.05, 0.05, [0.0, 0.1], [0.0, 0.0], [0.0, 0.0], ["stance", "flight"],
                 [0, 1], 0.05, 0.1)
     return CalibrationJump(tmp_path, plan, 0.05, "apex")
+
+
+def test_a_plan_read_back_from_its_message_is_the_plan(tmp_path: Path) -> None:
+    """plan_from_message inverts plan_cdr: every field, units and all."""
+    from dataclasses import asdict, replace
+
+    from terrain_jump.bags.messages import deserialize, plan_from_message
+
+    plan = replace(_dummy_jump(tmp_path).plan, z_m=[0.0, 0.01], motor_force=[1.5, -2.0],
+                   landing_time=[0.2], landing_z_d=[0.003], landing_zdot_d=[0.0],
+                   rest_time_s=0.9, iterations=7, solver_status="Solve_Succeeded",
+                   stamp_unix_s=1_700_000_000.25, parameters_yaml="robot: {}\n")
+    back = plan_from_message(deserialize(topics.JUMP_PLAN_TYPE, plan_cdr(plan)))
+    # The stamp goes through integer seconds and nanoseconds: equal to a microsecond.
+    assert back.stamp_unix_s == pytest.approx(plan.stamp_unix_s, abs=1e-6)
+    assert asdict(replace(back, stamp_unix_s=plan.stamp_unix_s)) == asdict(plan)
