@@ -6,6 +6,7 @@ then one edit), so every error is checked against exactly one mistake.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 from pathlib import Path
@@ -425,3 +426,22 @@ def test_check_ranges_finds_a_scaled_value_the_model_cannot_take() -> None:
         rigid.scaled({"robot.spring_stiffness_n_per_m": 0.0}).check_ranges("--scale")
     with pytest.raises(ParameterError, match="'drive.peak_current_a'"):
         rigid.scaled({"drive.peak_current_a": 1e6}).check_ranges()
+
+
+def test_the_control_group_fit_is_the_paper_profile_with_three_factors() -> None:
+    """params/calibrated/: the paper-table fit is poppy_seeds with k_sh x3.2, sigma and b
+    x0.25, everything else the paper's (checked against the shipped profile's values)."""
+    repo = Path(__file__).resolve().parents[2]
+    paper = load_terrain_file(repo / "params" / "terrains" / "poppy_seeds.yaml").added_mass
+    fit_terrain = load_terrain_file(
+        repo / "params" / "calibrated" / "poppy_seeds_control_group_fit.yaml")
+    fit = fit_terrain.added_mass
+    assert fit_terrain.name == "poppy_seeds_control_group_fit"
+    assert paper is not None and fit is not None
+    assert fit.penetration_stiffness_n_per_m == pytest.approx(1600.0 * 3.2)
+    assert fit.resistive_stress_n_per_m3 == pytest.approx(1.2e5 * 0.25)
+    assert fit.drag_factor == pytest.approx(17.2 * 0.25)
+    changed = {"penetration_stiffness_n_per_m", "resistive_stress_n_per_m3", "drag_factor"}
+    for f in dataclasses.fields(paper):
+        if f.name not in changed:
+            assert getattr(fit, f.name) == getattr(paper, f.name), f.name
