@@ -40,6 +40,7 @@ terrain_jump.ros.parameters.executor_parameters().
 
 from __future__ import annotations
 
+import array
 import sys
 import threading
 import time
@@ -349,6 +350,7 @@ class ExecutorNode(LifecycleNodeMixin, SuiteNode):
         if goal.plugin.strip() and goal.plugin.strip() != self._plugin_name:
             why = (f"the goal asks for plugin {goal.plugin.strip()!r}, this executor runs "
                    f"{self._plugin_name!r} (start it with plugin:={goal.plugin.strip()})")
+            self.get_logger().warning(f"execute_jump {plan.id}: rejected: {why}")
             return self._result("rejected", why, plan.id), "abort"
         self.log_info(f"execute_jump {plan.id}: checking the plan"
                       f"{' (dry run: nothing moves)' if goal.dry_run else ', then executing'}")
@@ -481,7 +483,9 @@ class _Frames:
             msg.header.stamp = conversions.unix_to_time(max(start_unix_s + float(t_s), 0.0))
             msg.header.frame_id = "camera"
             msg.height, msg.width, msg.encoding, msg.step = rows, cols, "mono8", cols
-            msg.data = frame.tobytes()
+            # An array.array('B') is taken as it is; bytes would be checked element by
+            # element by the message's setter (32 k Python checks a frame).
+            msg.data = array.array("B", frame.tobytes())
             self._pub.publish(msg)
 
 

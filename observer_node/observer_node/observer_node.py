@@ -82,6 +82,10 @@ PLANS_KEPT = 20
 FRAMES_KEPT = 60_000
 _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING)
 _TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
+#: Stream batches of a plan whose jump has ended that arrive within this long [s] are
+#: late ones of that jump (camera frames and the last batches trail the goal's end),
+#: not a new jump.
+LATE_MESSAGE_WINDOW_S = 10.0
 
 
 @dataclass
@@ -128,6 +132,8 @@ class ObserverNode(SuiteNode):
         self._frame_track: collections.deque[tuple[float, float]] = collections.deque(
             maxlen=FRAMES_KEPT)
         # (receive time [s], times, heights) of recent /rod_track batches with no plan id.
+        # When each plan's jump ended (monotonic s): its late batches open no new bag.
+        self._ended: dict[str, float] = {}
         self._idle_track: collections.deque[tuple[float, np.ndarray, np.ndarray]] = (
             collections.deque())
         if self._track_frames:
@@ -236,6 +242,10 @@ class ObserverNode(SuiteNode):
             if self._stopped:
                 return
             jump = self._jump
+            ended_s = self._ended.get(plan_id)
+            if (jump is None and ended_s is not None
+                    and time.monotonic() - ended_s < LATE_MESSAGE_WINDOW_S):
+                return  # a late batch of a jump already ended: no second bag for it
             if plan_id:
                 if jump is None or (jump.plan_id and jump.plan_id != plan_id):
                     if jump is not None:
@@ -376,6 +386,8 @@ class ObserverNode(SuiteNode):
         jump, self._jump = self._jump, None
         if jump is None:
             return
+        if jump.plan_id:
+            self._ended[jump.plan_id] = time.monotonic()
         apex = self._apex(jump) if jump.plan_id else None
         if apex is not None and self.context.ok():
             self._apex_pub.publish(apex)

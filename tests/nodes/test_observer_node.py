@@ -192,54 +192,6 @@ def test_a_bag_dir_that_cannot_be_written_is_reported_and_observing_goes_on(
     assert recorder.errors >= 1 and "/sys/terrain_jump_test_bags" in recorder.last_error
 
 
-def test_the_image_path_rendered_frames_tracked_and_recorded(
-        ros_context: Any, spin_in_thread: Any, plan: Plan, tmp_path: Path) -> None:
-    """The executor renders a 512 x 64 frame per camera sample; the observer tracks them
-    (track_frames) and finds the apex from the frames alone."""
-    ex = executor_node.ExecutorNode(context=ros_context, argv=[], parameter_overrides=[
-        Parameter("camera_frames", value=True),
-        Parameter("sim.camera_pretrigger_s", value=0.1),
-        # Rendering, tracking and recording 1000 frames/s share this process's GIL with
-        # the real-time rig: the watchdog must not take a slow call for a stalled link.
-        Parameter("watchdog_timeout_s", value=10.0)])
-    obs = observer_node.ObserverNode(context=ros_context, argv=[], parameter_overrides=[
-        Parameter("bag_dir", value=str(tmp_path)), Parameter("track_frames", value=True),
-        Parameter("metres_per_pixel", value=2e-4), Parameter("zero_height_row", value=360.0)])
-    bags: list[str] = []
-    obs.create_subscription(String, topics.JUMP_BAG_TOPIC, lambda m: bags.append(m.data),
-                            qos_profile(topics.JUMP_BAG_QOS))
-    spinner = MultiThreadedExecutor(num_threads=4, context=ros_context)
-    spinner.add_node(ex)
-    spinner.add_node(obs)
-    spin_in_thread(spinner)
-    try:
-        with ExecuteJumpClient(node_name="frames_test_client") as client:
-            client.wait_for_server(WAIT_S)
-            time.sleep(1.0)
-            out = client.execute(client.goal(conversions.plan_to_msg(plan)), WAIT_S)
-        assert out.success, out.result.message
-        deadline = time.monotonic() + 20.0
-        while not bags and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert bags, "no bag"
-        info = bag_info(bags[0])
-        counts = {t.name: t.message_count for t in info.topics}
-        # A frame per camera sample (1000 Hz) is published; over DDS in one Python process
-        # on a loaded machine some are lost to the keep-last queue (a quarter was seen),
-        # which the apex fit rides out.
-        assert counts[topics.CAMERA_IMAGE_TOPIC] >= 0.5 * sum(
-            len(m.message.time) for m in read_messages(bags[0], [topics.ROD_TRACK_TOPIC]))
-        tracker = obs._tracker
-        assert tracker is not None and tracker.frames_rejected == 0, tracker.rejected
-        apex = info.jump["observed_apex_height_m"]
-        assert abs(apex - plan.predicted_apex_height_m) < APEX_TOL_M
-    finally:
-        obs.stop()
-        ex.stop()
-        obs.destroy_node()
-        ex.destroy_node()
-
-
 def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_skipped(
         ros_context: Any, spin_in_thread: Any, tmp_path: Path) -> None:
     """No executor, no goal status: /rod_track batches of a plan id (a lab tracker) start a

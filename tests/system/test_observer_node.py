@@ -110,3 +110,51 @@ def test_the_observer_stopped_mid_jump_leaves_a_readable_bag(tmp_path: Path) -> 
         for observer in observers:
             observer.close()
         executor.close()
+
+
+def test_the_image_path_rendered_frames_tracked_and_recorded(tmp_path: Path) -> None:
+    """The executor renders a 512 x 64 frame per camera sample; the observer (its own
+    process, as in the suite) tracks them (track_frames) and finds the apex from the
+    frames alone; the frames are in the jump's bag."""
+    from terrain_jump import topics
+    from terrain_jump.bags.reader import bag_info, read_messages
+    from terrain_jump.params import load_model_params
+    from terrain_jump.planning.planner import plan_jump
+    from terrain_jump.ros import conversions
+    from terrain_jump.ros.clients import ExecuteJumpClient
+
+    plan = plan_jump(load_model_params("poppy_seeds"), 0.06, time_limit_s=30.0).plan
+    assert plan is not None
+    domain = own_domain() % 100 + 1  # not the other test's (its processes may linger)
+    env = {"ROS_DOMAIN_ID": str(domain)}
+    executor = ExecutorProcess(tmp_path, {"camera_frames": True,
+                                          "sim": {"camera_pretrigger_s": 0.1}}, env=env)
+    observer = ObserverProcess(tmp_path, {"track_frames": True, "metres_per_pixel": 2e-4,
+                                          "zero_height_row": 360.0}, env=env)
+    try:
+        executor.wait_ready(WAIT_S)
+        observer.wait_ready(WAIT_S)
+        with ExecuteJumpClient(node_name="frames_test_client", domain=domain) as client:
+            client.wait_for_server(WAIT_S)
+            time.sleep(3.0)  # the observer's subscriptions match the executor's
+            out = client.execute(client.goal(conversions.plan_to_msg(plan)), WAIT_S)
+        assert out.success, out.result.message
+        deadline = time.monotonic() + 30.0
+        while not bags_in(tmp_path / "bags") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        observer.wait_for("apex", 30.0)
+        bag, = bags_in(tmp_path / "bags")
+        deadline = time.monotonic() + 30.0
+        while not (bag / "metadata.yaml").is_file() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        info = bag_info(bag)
+        counts = {t.name: t.message_count for t in info.topics}
+        # A frame per camera sample is published; some may be lost to the keep-last
+        # queue on a loaded machine, which the apex fit rides out.
+        samples = sum(len(m.message.time) for m in read_messages(bag, [topics.ROD_TRACK_TOPIC]))
+        assert counts[topics.CAMERA_IMAGE_TOPIC] >= 0.5 * samples, (counts, samples)
+        apex = info.jump["observed_apex_height_m"]
+        assert abs(apex - plan.predicted_apex_height_m) < 0.003, apex
+    finally:
+        observer.close()
+        executor.close()

@@ -17,20 +17,25 @@ from __future__ import annotations
 import os
 import threading
 import time
+import uuid
+import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from action_msgs.msg import GoalStatus
+from action_msgs.msg import GoalStatus, GoalStatusArray
 from rclpy.action import ActionClient
+from rclpy.action.client import ClientGoalHandle
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_action_status_default
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from terrain_msgs.action import ExecuteJump
 from terrain_msgs.msg import ApexObservation, JumpPlan, RodTrackBatch
 from terrain_msgs.srv import PlanJump
+from unique_identifier_msgs.msg import UUID
 
 from terrain_jump import topics
 from terrain_jump.errors import TerrainJumpError
@@ -277,6 +282,13 @@ class ExecuteOutcome:
         return max(self.rod_height_m) if self.rod_height_m else None
 
 
+#: How long a goal's (or a finished goal's result) response may lag its status before
+#: the client takes it as lost [s].
+RESPONSE_GRACE_S = 3.0
+_TERMINAL_STATUSES = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED,
+                      GoalStatus.STATUS_ABORTED)
+
+
 class ExecuteJumpClient:
     """An /execute_jump action client on its own rclpy Context (no signal handlers),
     listening to /rod_track so it can say how high the rig hopped.
@@ -303,6 +315,13 @@ class ExecuteJumpClient:
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
         self._client = ActionClient(self._node, ExecuteJump, topics.EXECUTE_JUMP_ACTION)
+        # The goals the server lists on its status topic (goal id bytes -> status), to
+        # recover from a lost goal or result response (see execute()).
+        self._listed: dict[bytes, int] = {}
+        self._status_sub = self._node.create_subscription(
+            GoalStatusArray, f"{topics.EXECUTE_JUMP_ACTION}/_action/status", self._on_status,
+            qos_profile_action_status_default,
+        )
         self._tracks: list[Any] = []
         self._track_sub = self._node.create_subscription(
             RodTrackBatch, topics.ROD_TRACK_TOPIC, self._tracks.append,
@@ -319,6 +338,10 @@ class ExecuteJumpClient:
             String, topics.JUMP_BAG_TOPIC, lambda msg: self._bags.append(str(msg.data)),
             qos_profile(topics.JUMP_BAG_QOS),
         )
+
+    def _on_status(self, msg: Any) -> None:
+        for status in msg.status_list:
+            self._listed[bytes(status.goal_info.goal_id.uuid)] = int(status.status)
 
     def __enter__(self) -> ExecuteJumpClient:
         return self
@@ -427,23 +450,43 @@ class ExecuteJumpClient:
         deadline = time.monotonic() + timeout_s
         del self._tracks[:]
         del self._apexes[:], self._bags[:]
-        send = self._client.send_goal_async(goal, feedback_callback=feedback)
+        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+        key = bytes(goal_id.uuid)
+        send = self._client.send_goal_async(goal, feedback_callback=feedback,
+                                            goal_uuid=goal_id)
+        sent_at = time.monotonic()
         self._gone_since = None
+        handle = None
         while not send.done():
             self._wait_step(deadline, should_stop, "an answer to the goal")
-        handle = send.result()
+            if key in self._listed and time.monotonic() - sent_at > RESPONSE_GRACE_S:
+                # The server lists the goal (it accepted it) but its response did not
+                # arrive: a service response can be lost to DDS discovery. Go on with a
+                # handle of our own; status and result work by the goal id.
+                handle = self._recovered_handle(goal_id)
+                break
+        if handle is None:
+            handle = send.result()
         if not handle.accepted:
             raise NoServiceError(f"{topics.EXECUTE_JUMP_ACTION} rejected the goal")
         accepted_at = time.monotonic()
         result_future = handle.get_result_async()
+        asked_at = accepted_at
         canceled = False
         while not result_future.done():
             try:
-                since_s = time.monotonic() - accepted_at
+                now = time.monotonic()
+                since_s = now - accepted_at
                 due = cancel_after_s is not None and since_s >= cancel_after_s
                 if due and not canceled:
                     canceled = True
                     handle.cancel_goal_async()
+                if (self._listed.get(key, 0) in _TERMINAL_STATUSES
+                        and now - asked_at > RESPONSE_GRACE_S):
+                    # The goal has ended but its result has not come: ask again (a
+                    # get_result request is idempotent; its response may have been lost).
+                    result_future = handle.get_result_async()
+                    asked_at = now
                 self._wait_step(deadline, should_stop, "the result")
             except KeyboardInterrupt:
                 if canceled:
@@ -483,6 +526,15 @@ class ExecuteJumpClient:
             if (apex is not None and bag) or not observer or time.monotonic() >= deadline:
                 return apex, bag
             self._executor.spin_once(timeout_sec=0.05)
+
+    def _recovered_handle(self, goal_id: Any) -> Any:
+        """A client goal handle for an accepted goal whose response was lost."""
+        response = ExecuteJump.Impl.SendGoalService.Response()
+        response.accepted = True
+        handle = ClientGoalHandle(self._client, goal_id, response)
+        self._client._goal_handles[bytes(goal_id.uuid)] = weakref.ref(handle)
+        self._recovered = handle  # the client keeps only a weak reference
+        return handle
 
     def close(self) -> None:
         """Destroy the client node and shut its context down."""
