@@ -83,9 +83,10 @@ FRAMES_KEPT = 60_000
 _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING)
 _TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
 #: Stream batches of a plan whose jump has ended that arrive within this long [s] are
-#: late ones of that jump (camera frames and the last batches trail the goal's end),
-#: not a new jump.
-LATE_MESSAGE_WINDOW_S = 10.0
+#: late ones of that jump (the last batches trail the goal's end by a batch period or
+#: two), not a new jump. Short: a replay of the same jump's bag (`bag play`) starts
+#: later than this and is observed as a jump of its own.
+LATE_MESSAGE_WINDOW_S = 1.0
 
 
 @dataclass
