@@ -92,6 +92,7 @@ def plan_from_neighbour(
             guess_id=neighbour.plan.id if neighbour.plan is not None else "",
             time_limit_s=time_limit_s, target_offset_m=neighbour.target_offset_m,
             landing_candidate=neighbour.landing_candidate,
+            limit_scale=neighbour.limit_scale, contact_scale=neighbour.contact_scale,
         )
         if outcome.success:
             return outcome
@@ -176,7 +177,8 @@ def sweep(
         solution = best.solution if best.success else None
         if solution is not None and cache is not None:
             cache.store(target, (solution.primal, solution.lam_x, solution.lam_g),
-                        solution.objective, best.target_offset_m, best.landing_candidate)
+                        solution.objective, best.target_offset_m, best.landing_candidate,
+                        limit_scale=best.limit_scale, contact_scale=best.contact_scale)
         if progress is not None and compare_cold:
             verdict = "other family" if entry.other_family else "same family"
             progress(f"[cold] {params.terrain.name} {target * 1e3:6.1f} mm: "
@@ -193,6 +195,8 @@ class Step:
     target_offset_m: float
     source: str
     landing_candidate: int = -1  # the landing candidate its plan took (-1: unknown)
+    limit_scale: tuple[float, float] = (1.0, 1.0)  # its last solve's limit factors
+    contact_scale: tuple[float, ...] = ()  # its last solve's contact widenings
 
 
 @dataclass
@@ -232,7 +236,7 @@ def _step_from(outcome: PlanOutcome, target_m: float, source: str) -> Step:
     s = outcome.solution
     assert s is not None
     return Step(target_m, (s.primal, s.lam_x, s.lam_g), outcome.target_offset_m, source,
-                outcome.landing_candidate)
+                outcome.landing_candidate, outcome.limit_scale, outcome.contact_scale)
 
 
 def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> Step | None:
@@ -242,7 +246,8 @@ def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> 
     if hit is None or abs(hit.target_m - target_m) > 1e-7:
         return None
     return Step(hit.target_m, hit.guess, hit.target_offset_m,
-                f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm", hit.landing_candidate)
+                f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm", hit.landing_candidate,
+                hit.limit_scale, hit.contact_scale)
 
 
 def solve_step(
@@ -268,6 +273,8 @@ def solve_step(
             time_limit_s=time_limit_s, max_iter=max_iter, verify=verify,
             target_offset_m=0.0 if start is None else start.target_offset_m,
             landing_candidate=-1 if start is None else start.landing_candidate,
+            limit_scale=(1.0, 1.0) if start is None else start.limit_scale,
+            contact_scale=() if start is None else start.contact_scale,
         )
         spent = sum(f.iterations for f in failures)
         if outcome.success:

@@ -521,7 +521,12 @@ class JumpNLP:
                         "ipopt.warm_start_bound_push": 1e-9,
                         "ipopt.warm_start_mult_bound_push": 1e-9,
                         "ipopt.warm_start_slack_bound_push": 1e-9,
-                        "ipopt.mu_init": 1e-4,
+                        # A fixed small barrier from the start (monotone): the same
+                        # iterations as the adaptive strategy from a neighbour, without
+                        # its quality-function search, which costs extra linear solves in
+                        # every iteration (-17 % time; bench/README.md).
+                        "ipopt.mu_strategy": "monotone",
+                        "ipopt.mu_init": 1e-6,
                     }
                 )
             self._solvers[key] = ca.nlpsol("jump", "ipopt", self._nlp, opts)

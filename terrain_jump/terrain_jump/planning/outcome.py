@@ -70,6 +70,11 @@ class PlanOutcome:
     # The landing candidate the plan took (planner.LANDING_CANDIDATES; -1: none), for a
     # neighbouring request to try first.
     landing_candidate: int = -1
+    # The (force, stroke) factors (<= 1) and per-phase contact widenings (>= 1) its last
+    # solve had (planner.Aim): a neighbour's solve starts from them, since its trajectory
+    # overshoots between nodes where this one did.
+    limit_scale: tuple[float, float] = (1.0, 1.0)
+    contact_scale: tuple[float, ...] = ()
 
     @property
     def success(self) -> bool:

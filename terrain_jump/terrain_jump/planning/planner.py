@@ -141,6 +141,8 @@ class Neighbour:
     source: str = ""  # recorded as the plan's warm_start_from ("cache:rigid:50.0mm", a plan id)
     target_offset_m: float = 0.0  # its NLP target minus its requested one (collocation error)
     landing_candidate: int = -1  # the landing candidate its plan took (-1: unknown)
+    limit_scale: tuple[float, float] = (1.0, 1.0)  # its last solve's Aim.limit_scale
+    contact_scale: tuple[float, ...] = ()  # its last solve's Aim.contact_scale
 
 
 @dataclass(frozen=True)
@@ -158,6 +160,8 @@ class StartPoint:
     guess: Guess | None  # None: from zeros, the paper's cold start
     source: str = ""
     target_offset_m: float = 0.0  # added to the NLP's target from the first solve on
+    limit_scale: tuple[float, float] = (1.0, 1.0)  # the first solve's limit factors
+    contact_scale: tuple[float, ...] = ()  # the first solve's contact widenings
     dropped: bool = False  # a neighbour was offered but is of another formulation
 
     @property
@@ -167,15 +171,16 @@ class StartPoint:
 
 
 def initial_guess(step: GuessInput) -> StartPoint:
-    """Start from the neighbour's solution and its target offset (which saves a
-    correcting re-solve), or from zeros when there is none or when it has another NLP's
-    shapes (another node count, schedule or formulation)."""
+    """Start from the neighbour's solution, its target offset and its limit and contact
+    factors (each saves a correcting re-solve), or from zeros when there is none or when
+    it has another NLP's shapes (another node count, schedule or formulation)."""
     neighbour = step.neighbour
     if neighbour is None:
         return StartPoint(None)
     if not step.problem.accepts(neighbour.guess):
         return StartPoint(None, dropped=True)
-    return StartPoint(neighbour.guess, neighbour.source, neighbour.target_offset_m)
+    return StartPoint(neighbour.guess, neighbour.source, neighbour.target_offset_m,
+                      neighbour.limit_scale, neighbour.contact_scale)
 
 
 # --- stage 2: solve ----------------------------------------------------------------------
@@ -764,6 +769,8 @@ def plan_jump(
     target_offset_m: float = 0.0,
     should_stop: Callable[[], bool] | None = None,
     landing_candidate: int = -1,
+    limit_scale: tuple[float, float] = (1.0, 1.0),
+    contact_scale: tuple[float, ...] = (),
 ) -> PlanOutcome:
     """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
 
@@ -776,7 +783,10 @@ def plan_jump(
     time of IPOPT (all solves). ``should_stop`` is asked at every IPOPT iteration: True
     ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down).
     ``landing_candidate`` (a neighbour's :attr:`PlanOutcome.landing_candidate`) is the
-    landing candidate screened first. Raises
+    landing candidate screened first. ``limit_scale`` and ``contact_scale`` (a
+    neighbour's :attr:`PlanOutcome.limit_scale` and :attr:`PlanOutcome.contact_scale`)
+    start a warm solve with the neighbour's tightened limits and widened contact
+    margins (ignored from zeros, and when out of their ranges: hints). Raises
     :class:`~terrain_jump.planning.request.RequestError` for a malformed argument.
     """
     start = time.perf_counter()
@@ -788,9 +798,13 @@ def plan_jump(
         return PlanOutcome(PlanStatus.OUT_OF_RANGE, refusal,
                            total_time_s=time.perf_counter() - start)
     problem = nlp.get_nlp(params, nodes_per_phase)
-    offered = None if guess is None else Neighbour(guess, guess_id, target_offset_m)
+    offered = None if guess is None else Neighbour(
+        guess, guess_id, target_offset_m, landing_candidate, *_hint_factors(limit_scale,
+                                                                            contact_scale))
     begin = initial_guess(GuessInput(problem, offered))
-    aim = Aim(target_apex_height_m + begin.target_offset_m)
+    aim = Aim(target_apex_height_m + begin.target_offset_m, begin.limit_scale,
+              begin.contact_scale)
+    inherited = aim.limit_scale != (1.0, 1.0) or bool(aim.contact_scale)
     tally = _Tally(start)
     what = f"{target_apex_height_m * 1e3:.1f} mm on {params.terrain.name}"
     current = begin.guess
@@ -800,10 +814,11 @@ def plan_jump(
         solved = solve_nlp(SolveInput(problem, aim, current, max_iter, time_limit_s,
                                       should_stop))
         tally.add(solved)
-        if (solved.failure is PlanStatus.SOLVER_FAILED and tally.corrections > 0
+        if (solved.failure is PlanStatus.SOLVER_FAILED and (tally.corrections > 0 or inherited)
                 and tally.solve_time_s < time_limit_s):
-            # A correcting re-solve (tighter limits, wider contact margins) that fails warm
-            # from the last solution is tried once more from zeros.
+            # A correcting re-solve (tighter limits, wider contact margins, also the
+            # neighbour's) that fails warm from the last solution is tried once more from
+            # zeros.
             tally.corrections_from_zeros += 1
             solved = solve_nlp(SolveInput(problem, aim, None, max_iter, time_limit_s, should_stop))
             tally.add(solved)
@@ -855,7 +870,24 @@ def plan_jump(
                             verification, plan=plan,
                             target_offset_m=aim.nlp_target_m - target_apex_height_m)
     outcome.landing_candidate = -1 if landing is None else landing.candidate
+    outcome.limit_scale, outcome.contact_scale = aim.limit_scale, aim.contact_scale
     return outcome
+
+
+def _hint_factors(limit_scale: tuple[float, float], contact_scale: tuple[float, ...]
+                  ) -> tuple[tuple[float, float], tuple[float, ...]]:
+    """A neighbour's limit factors (each in (0.5, 1]) and contact widenings (each in
+    [1, 100]), or the defaults for any that are not (they are hints: never refused)."""
+    try:
+        limits = tuple(float(f) for f in limit_scale)
+        contacts = tuple(float(f) for f in contact_scale)
+    except (TypeError, ValueError):
+        return (1.0, 1.0), ()
+    if len(limits) != 2 or not all(0.5 < f <= 1.0 for f in limits):
+        limits = (1.0, 1.0)
+    if not all(1.0 <= f <= 100.0 for f in contacts):
+        contacts = ()
+    return (limits[0], limits[1]), contacts
 
 
 def _missed(params: ModelParams, what: str, verification: Verification, corrections: int) -> str:

@@ -5,7 +5,9 @@ formulation, so a changed parameter file or planner never warm-starts from a
 stale solution)::
 
     <cache_dir>/<terrain>-<fingerprint>-n<nodes>-<structure>/
-        target_0.06000.npz     primal, lam_x, lam_g, objective of one solution
+        target_0.06000.npz     primal, lam_x, lam_g, objective of one solution, and the
+                               hints its plan learnt (target offset, landing candidate,
+                               limit and contact factors)
         reachable.json         {"low_m": ..., "high_m": ...}
 
 Files are written atomically (temporary file, then rename), so a crash or a
@@ -51,15 +53,40 @@ Guess = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 class CachedSolution:
-    """A stored solution: its target, the IPOPT point, the NLP target offset and the
-    landing candidate its plan took (-1: not recorded)."""
+    """A stored solution: its target, the IPOPT point, the NLP target offset, the
+    landing candidate its plan took (-1: not recorded) and its last solve's limit and
+    contact factors (planner.Aim; the defaults when not recorded)."""
 
     def __init__(self, target_m: float, guess: Guess, target_offset_m: float,
-                 landing_candidate: int = -1):
+                 landing_candidate: int = -1,
+                 limit_scale: tuple[float, float] = (1.0, 1.0),
+                 contact_scale: tuple[float, ...] = ()):
         self.target_m = target_m
         self.guess = guess
         self.target_offset_m = target_offset_m
         self.landing_candidate = landing_candidate
+        self.limit_scale = limit_scale
+        self.contact_scale = contact_scale
+
+
+def _factors(data: object, name: str, size: int | None, low: float, high: float
+             ) -> tuple[float, ...] | None:
+    """An entry's factor array ``name`` (``size`` values, or any number when None, each
+    in [low, high]), None when absent or not so: a hint, so a bad one is dropped, not
+    the entry."""
+    try:
+        if name not in data:  # type: ignore[operator]
+            return None
+        value = np.asarray(data[name])  # type: ignore[index]
+        if value.ndim != 1 or not np.issubdtype(value.dtype, np.floating):
+            return None
+        if (size is not None and value.size != size) or value.size > 100:
+            return None
+        if not np.all(np.isfinite(value)) or np.any(value < low) or np.any(value > high):
+            return None
+    except _READ_ERRORS:
+        return None
+    return tuple(float(v) for v in value)
 
 
 def _landing_candidate(data: object) -> int:
@@ -150,9 +177,9 @@ class SolutionCache:
             where = f"ignored (cannot move it aside: {exc.strerror})"
         warnings.warn(f"bad cache entry {path}: {reason}; {where}", CacheWarning, stacklevel=3)
 
-    def _load_entry(self, path: Path) -> tuple[Guess, float, float, int] | None:
-        """(guess, objective, target offset, landing candidate) of a valid entry; a bad one
-        is moved aside."""
+    def _load_entry(self, path: Path) -> tuple[Guess, float, CachedSolution] | None:
+        """(guess, objective, the entry as a CachedSolution without its target) of a valid
+        entry; a bad one is moved aside."""
         try:
             # Our own handle: np.load leaks its file when the archive is bad.
             with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
@@ -162,7 +189,11 @@ class SolutionCache:
                              np.asarray(data["lam_x"], dtype=float).copy(),
                              np.asarray(data["lam_g"], dtype=float).copy())
                     offset = float(data["target_offset"]) if "target_offset" in data else 0.0
-                    return guess, float(data["objective"]), offset, _landing_candidate(data)
+                    limits = _factors(data, "limit_scale", 2, 0.5, 1.0) or (1.0, 1.0)
+                    contacts = _factors(data, "contact_scale", None, 1.0, 100.0) or ()
+                    entry = CachedSolution(math.nan, guess, offset, _landing_candidate(data),
+                                           (limits[0], limits[1]), contacts)
+                    return guess, float(data["objective"]), entry
         except FileNotFoundError:
             return None  # removed by another process since the index was read
         except _READ_ERRORS as exc:
@@ -206,10 +237,12 @@ class SolutionCache:
 
     def store(
         self, target_m: float, guess: Guess, objective: float, target_offset_m: float = 0.0,
-        landing_candidate: int = -1,
+        landing_candidate: int = -1, *,
+        limit_scale: tuple[float, float] = (1.0, 1.0), contact_scale: tuple[float, ...] = (),
     ) -> None:
         """Keep a solution (replacing one for the same target only if it is better), with
-        the landing candidate its plan took (a hint for neighbours; -1: none)."""
+        the hints its plan learnt for neighbours: the landing candidate it took (-1:
+        none) and its last solve's limit and contact factors."""
         primal, lam_x, lam_g = guess
         key = round(target_m, 5)
         with self._lock:
@@ -227,7 +260,9 @@ class SolutionCache:
                 np.savez(fh, primal=primal, lam_x=lam_x, lam_g=lam_g,  # type: ignore[arg-type]
                          objective=np.array(objective),
                          target_offset=np.array(target_offset_m),
-                         landing_candidate=np.array(int(landing_candidate)))
+                         landing_candidate=np.array(int(landing_candidate)),
+                         limit_scale=np.array(limit_scale, dtype=float),
+                         contact_scale=np.array(contact_scale, dtype=float))
 
             if not self._write(existing, write):
                 return
@@ -243,7 +278,8 @@ class SolutionCache:
             for key in candidates:
                 entry = self._load_entry(self._path(key))
                 if entry is not None:
-                    return CachedSolution(key, entry[0], entry[2], entry[3])
+                    entry[2].target_m = key
+                    return entry[2]
                 self._index().remove(key)  # bad or gone: its target is solved afresh
             return None
 

@@ -73,6 +73,11 @@ from terrain_jump.params import ModelParams
 FloatArray = NDArray[np.float64]
 
 WINDOW_INTERVALS = 64  # command pieces one integrator call of a long advance can see
+# The window sizes a long advance chooses from: the smallest that holds the pieces of
+# the chunk ahead. Every right-hand-side evaluation computes all pieces of its window,
+# so its cost grows with the window: a 20 ms chunk of a plan's command (pieces of 3-8
+# ms) needs 4-8 pieces, a 2 kHz PVT stream's 40 (bench/README.md).
+LONG_WINDOW_SIZES = (4, 8, 16, 32, WINDOW_INTERVALS)
 GRID_POINTS = 64  # dense outputs per integrator call of a long advance
 MAX_CHUNK_S = 0.02  # longest integrator call (so events are seen on a fine grid)
 SERVO_WINDOW_INTERVALS = 4  # pieces one servo-step call sees (a step spans 1-3)
@@ -196,7 +201,7 @@ def _guards(params: ModelParams, phase: str, x: ca.SX, floor: ca.SX) -> list[ca.
     return [x[4] - floor, model.com_velocity(robot, x)]  # flight
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=256)
 def _integrators(
     params: ModelParams, phase: str, saturate: bool, rtol: float, atol: float, window: int,
     grid: int,
@@ -371,6 +376,13 @@ class _CommandBuffer:
         breaks[0] = min(breaks[0], t)
         p[3 + window : 3 + window + 4 * m] = self._coef[k0:k1].ravel()
         return p, float(self._ends[k1 - 1])
+
+    def pieces_spanned(self, t_a: float, t_b: float) -> int:
+        """How many pieces [t_a, t_b] touches (at least 1)."""
+        starts = self._starts[: self.n]
+        k0 = max(int(np.searchsorted(starts, t_a, side="right")) - 1, 0)
+        k1 = max(int(np.searchsorted(starts, t_b, side="left")) - 1, 0)
+        return max(k1 - k0 + 1, 1)
 
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """z_d, zdot_d, zddot_d at t (within what was received)."""
@@ -759,6 +771,9 @@ class Plant:
         Returns the event (None for no event, or an apex too low to count).
         """
         params, phase, x, t = self.params, self._phase, self._x, self._t
+        if window == WINDOW_INTERVALS:  # a long advance: the smallest window that will do
+            needed = self._command.pieces_spanned(t, min(t + MAX_CHUNK_S, t_target))
+            window = next(w for w in LONG_WINDOW_SIZES if w >= needed or w == WINDOW_INTERVALS)
         key = (phase, window, grid)
         if key not in self._functions:  # a dict lookup: hashing the params costs more
             self._functions[key] = (

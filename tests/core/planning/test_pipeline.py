@@ -313,3 +313,26 @@ def test_the_landing_screens_a_neighbours_candidate_first(rigid):
     again = plan_jump(rigid, 0.031, guess=(s.primal, s.lam_x, s.lam_g),
                       target_offset_m=outcome.target_offset_m, landing_candidate=chosen)
     assert again.success and again.landing_candidate == chosen
+
+
+def test_a_warm_request_starts_from_the_neighbours_limit_factors(rigid):
+    """At 85 mm on rigid ground the motor force overshoots its limit between nodes, so the
+    plan tightens the NLP's force limit in a correcting re-solve and says by how much. A
+    request 5 mm higher, warm from it, overshoots as well: started with the neighbour's
+    factors it needs no correction for it; without them, it does. Nonsense factors are
+    hints: ignored."""
+    base = plan_jump(rigid, 0.085)
+    assert base.success, base.message
+    assert base.limit_scale[0] < 1.0 and base.corrections >= 1
+    s = base.solution
+    warm = dict(guess=(s.primal, s.lam_x, s.lam_g), target_offset_m=base.target_offset_m,
+                landing_candidate=base.landing_candidate)
+    with_factors = plan_jump(rigid, 0.09, **warm, limit_scale=base.limit_scale,
+                             contact_scale=base.contact_scale)
+    without = plan_jump(rigid, 0.09, **warm)
+    assert with_factors.success and without.success
+    assert with_factors.corrections < without.corrections
+    assert with_factors.limit_scale[0] <= base.limit_scale[0]
+    nonsense = plan_jump(rigid, 0.09, **warm, limit_scale=(float("nan"), 7.0),
+                         contact_scale=(-1.0,))
+    assert nonsense.success and nonsense.corrections == without.corrections

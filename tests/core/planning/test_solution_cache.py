@@ -206,3 +206,32 @@ def test_the_landing_candidate_is_kept_and_a_bad_or_missing_one_is_only_a_hint(
             hit = _cache(tmp_path, params).nearest(0.06)
         assert hit is not None and hit.target_m == 0.06 and hit.landing_candidate == -1
         assert not _aside(cache, path.name)
+
+
+def test_the_limit_and_contact_factors_are_kept_and_bad_ones_are_only_hints(
+        tmp_path: Path, params) -> None:
+    import warnings
+
+    cache = _cache(tmp_path, params)
+    cache.store(0.05, _guess(), 1.0, 0.001, 2, limit_scale=(0.98, 0.95),
+                contact_scale=(2.0, 1.0, 4.0))
+    hit = _cache(tmp_path, params).nearest(0.05)
+    assert hit is not None and hit.landing_candidate == 2
+    assert hit.limit_scale == (0.98, 0.95) and hit.contact_scale == (2.0, 1.0, 4.0)
+    # older entries (no factors) and nonsense factors: the solution is still offered, with
+    # the defaults, and nothing is moved aside
+    path = cache.directory / "target_0.06000.npz"
+    for extra in ({}, {"limit_scale": np.array([0.9])},
+                  {"limit_scale": np.array([1.5, 0.9])},
+                  {"limit_scale": np.array([np.nan, 0.9])},
+                  {"limit_scale": np.array(["a", "b"])},
+                  {"contact_scale": np.array([0.5])},
+                  {"contact_scale": np.array([[2.0]])}):
+        np.savez(path, primal=_guess()[0], lam_x=_guess()[1], lam_g=_guess()[2],
+                 objective=np.array(1.0), target_offset=np.array(0.0), **extra)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            hit = _cache(tmp_path, params).nearest(0.06)
+        assert hit is not None and hit.target_m == 0.06, extra
+        assert hit.limit_scale == (1.0, 1.0) and hit.contact_scale == (), extra
+        assert not _aside(cache, path.name)

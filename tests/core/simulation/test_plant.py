@@ -338,3 +338,31 @@ def test_bad_options_are_refused(params) -> None:
     plant.finish()
     with pytest.raises(SimulationError, match=r"unknown event name\(s\) \['touchdown'\]"):
         plant.advance_to(0.01, stop_on={"touchdown"})
+
+
+@pytest.mark.parametrize("case", ["plan 60 mm", "sine"])
+@pytest.mark.parametrize("terrain", TERRAINS)
+def test_long_advances_in_small_windows_jump_as_in_the_widest(
+        params, commands, whole_runs, terrain, case, monkeypatch) -> None:
+    """A long advance integrates each chunk with the smallest command window that holds
+    its pieces (plant.LONG_WINDOW_SIZES): the same jump, to the integrator's tolerance, as
+    with every chunk in the widest window, and the small windows are really used."""
+    import terrain_jump.simulation.plant as plant_module
+
+    small = whole_runs[terrain, case]
+    monkeypatch.setattr(plant_module, "LONG_WINDOW_SIZES", (plant_module.WINDOW_INTERVALS,))
+    wide = simulate(params[terrain], commands[terrain, case])
+    assert small.hop_height_m == pytest.approx(wide.hop_height_m, abs=HOP_TOL_M)
+    assert [e.name for e in small.events] == [e.name for e in wide.events]
+    for a, b in zip(small.events, wide.events):
+        assert a.time_s == pytest.approx(b.time_s, abs=EVENT_TIME_TOL_S)
+    monkeypatch.undo()
+    plant = Plant(params[terrain], start_position_m=float(commands[terrain, case].position_m[0]),
+                  start_time_s=float(commands[terrain, case].time_s[0]))
+    command = commands[terrain, case]
+    plant.append(command.time_s, command.position_m, command.velocity_m_per_s)
+    plant.finish()
+    plant.advance_to(float(command.time_s[-1]))
+    windows = {key[1] for key in plant._functions}
+    # a plan's pieces are 3-8 ms (a few per 20 ms chunk), the sine's 0.5 ms (40 per chunk)
+    assert min(windows) <= (8 if case == "plan 60 mm" else 64)
