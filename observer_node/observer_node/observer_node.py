@@ -82,11 +82,24 @@ PLANS_KEPT = 20
 FRAMES_KEPT = 60_000
 _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING)
 _TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
-#: Stream batches of a plan whose jump has ended that arrive within this long [s] are
-#: late ones of that jump (the last batches trail the goal's end by a batch period or
-#: two), not a new jump. Short: a replay of the same jump's bag (`bag play`) starts
-#: later than this and is observed as a jump of its own.
+#: A stream batch of a plan whose jump has ended belongs to that jump (a late one: the
+#: last batches trail the goal's end) when it arrives within this long [s] of the end, or
+#: when its samples go on past the last one of that jump, however late it comes. Any
+#: other batch of the plan starts a jump of its own: a replay of its bag (`bag play`,
+#: which begins later than this) or the plan executed again, both from the start of the
+#: plan's time axis.
 LATE_MESSAGE_WINDOW_S = 1.0
+#: Ended jumps remembered for their late batches.
+ENDED_KEPT = 100
+
+
+def _belongs_to_ended(times: Any, ended_monotonic_s: float, last_time_s: float | None
+                      ) -> bool:
+    """True when a stream batch of an ended jump's plan is a late one of that jump (see
+    LATE_MESSAGE_WINDOW_S), False when it starts a new jump of the plan."""
+    if time.monotonic() - ended_monotonic_s < LATE_MESSAGE_WINDOW_S or len(times) == 0:
+        return True
+    return last_time_s is not None and float(times[0]) > last_time_s
 
 
 @dataclass
@@ -99,6 +112,7 @@ class _Jump:
     bag_failed: bool = False
     ended_at: float | None = None  # time.monotonic() of the goal's end
     last_message: float = field(default_factory=time.monotonic)
+    last_time_s: float | None = None  # the latest sample time of its stream batches
     result: Any = None  # ExecuteJump.Result
     result_done: bool = False
     track_t: list[np.ndarray] = field(default_factory=list)
@@ -133,8 +147,9 @@ class ObserverNode(SuiteNode):
         self._frame_track: collections.deque[tuple[float, float]] = collections.deque(
             maxlen=FRAMES_KEPT)
         # (receive time [s], times, heights) of recent /rod_track batches with no plan id.
-        # When each plan's jump ended (monotonic s): its late batches open no new bag.
-        self._ended: dict[str, float] = {}
+        # Each ended jump's plan: (time.monotonic() of its end, its last sample time or
+        # None): its late batches open no new bag.
+        self._ended: dict[str, tuple[float, float | None]] = {}
         self._idle_track: collections.deque[tuple[float, np.ndarray, np.ndarray]] = (
             collections.deque())
         if self._track_frames:
@@ -243,9 +258,8 @@ class ObserverNode(SuiteNode):
             if self._stopped:
                 return
             jump = self._jump
-            ended_s = self._ended.get(plan_id)
-            if (jump is None and ended_s is not None
-                    and time.monotonic() - ended_s < LATE_MESSAGE_WINDOW_S):
+            ended = self._ended.get(plan_id)
+            if jump is None and ended is not None and _belongs_to_ended(msg.time, *ended):
                 return  # a late batch of a jump already ended: no second bag for it
             if plan_id:
                 if jump is None or (jump.plan_id and jump.plan_id != plan_id):
@@ -262,6 +276,10 @@ class ObserverNode(SuiteNode):
                     self._idle_track.clear()
                     self._open_bag(jump)
                 jump.last_message = time.monotonic()
+                if len(msg.time) and plan_id == jump.plan_id:
+                    last = float(msg.time[-1])
+                    if jump.last_time_s is None or last > jump.last_time_s:
+                        jump.last_time_s = last
             self._record(topic, raw)
             if topic != topics.ROD_TRACK_TOPIC:
                 return
@@ -388,7 +406,10 @@ class ObserverNode(SuiteNode):
         if jump is None:
             return
         if jump.plan_id:
-            self._ended[jump.plan_id] = time.monotonic()
+            self._ended.pop(jump.plan_id, None)  # re-inserted last: the newest
+            self._ended[jump.plan_id] = (time.monotonic(), jump.last_time_s)
+            while len(self._ended) > ENDED_KEPT:
+                self._ended.pop(next(iter(self._ended)))
         apex = self._apex(jump) if jump.plan_id else None
         if apex is not None and self.context.ok():
             self._apex_pub.publish(apex)

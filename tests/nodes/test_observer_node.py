@@ -242,3 +242,66 @@ def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_sk
     finally:
         obs.stop()
         obs.destroy_node()
+
+
+def test_a_late_batch_of_an_ended_jump_opens_no_bag_and_a_replay_does(
+        ros_context: Any, spin_in_thread: Any, tmp_path: Path) -> None:
+    """After a stream's jump has ended (idle_timeout_s), a batch of its plan that goes on
+    along its time axis, 2 s after the end, is a late one of that jump: no second bag.
+    The same stream sent again from its first sample (a `bag play` of it) is a jump of its
+    own: a second bag, with its own apex."""
+    from terrain_msgs.msg import RodTrackBatch
+
+    from terrain_jump.observation.synthetic import SyntheticJump, synthetic_track
+
+    obs = observer_node.ObserverNode(context=ros_context, argv=[], parameter_overrides=[
+        Parameter("bag_dir", value=str(tmp_path)), Parameter("idle_timeout_s", value=0.5),
+        Parameter("apex_fit_gravity", value=False), Parameter("apex_top_fraction", value=0.5)])
+    apexes: list[Any] = []
+    bags: list[str] = []
+    obs.create_subscription(ApexObservation, topics.APEX_TOPIC, apexes.append,
+                            qos_profile(topics.APEX_QOS))
+    obs.create_subscription(String, topics.JUMP_BAG_TOPIC, lambda m: bags.append(m.data),
+                            qos_profile(topics.JUMP_BAG_QOS))
+    pub = obs.create_publisher(RodTrackBatch, topics.ROD_TRACK_TOPIC,
+                               qos_profile(topics.ROD_TRACK_QOS))
+    spinner = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    spinner.add_node(obs)
+    spin_in_thread(spinner)
+
+    def wait_for(count: int, within_s: float) -> None:
+        deadline = time.monotonic() + within_s
+        while len(bags) < count and time.monotonic() < deadline:
+            time.sleep(0.05)
+
+    try:
+        t, h = synthetic_track(SyntheticJump(apex_rise_m=0.05), rate_hz=1000.0,
+                               noise_m=0.0002, seed=4)
+        batches = [(t[i:i + 20], h[i:i + 20]) for i in range(0, t.size, 20)]
+
+        def stream() -> None:
+            for bt, bh in batches:
+                pub.publish(RodTrackBatch(plan_id="lab-jump-2", time=list(map(float, bt)),
+                                          rod_height=list(map(float, bh))))
+                time.sleep(0.005)
+
+        time.sleep(0.5)
+        stream()
+        wait_for(1, 20.0)
+        assert len(bags) == 1 and len(apexes) == 1, "the first jump was not recorded"
+        time.sleep(2.0)  # well past the end: only its time axis says it is late
+        late_t = t[-20:] + (t[-1] - t[-21])
+        pub.publish(RodTrackBatch(plan_id="lab-jump-2", time=list(map(float, late_t)),
+                                  rod_height=list(map(float, h[-20:]))))
+        time.sleep(1.5)  # > idle_timeout_s: a bag opened for it would have been finished
+        assert len(bags) == 1 and len(apexes) == 1, f"a late batch opened a bag: {bags}"
+        stream()  # the replay
+        wait_for(2, 20.0)
+        assert len(bags) == 2 and bags[1] != bags[0], bags
+        assert len(apexes) == 2 and abs(apexes[1].apex_height - 0.05) < 5e-4
+        info = bag_info(bags[1])
+        counts = {x.name: x.message_count for x in info.topics}
+        assert counts[topics.ROD_TRACK_TOPIC] == len(batches)
+    finally:
+        obs.stop()
+        obs.destroy_node()
