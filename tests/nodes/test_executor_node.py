@@ -282,3 +282,45 @@ def test_the_node_declares_every_installed_plugins_parameters(rig: Any) -> None:
     assert r.node.get_parameter("sim.realtime").value is False
     assert r.node.describe_parameter("sim.servo_rate_hz").read_only
 
+
+
+def test_a_lost_goal_response_and_a_lost_result_response_are_recovered(
+        rig: Any, plans: dict[str, Plan], monkeypatch: pytest.MonkeyPatch) -> None:
+    """DDS can lose a service response right after discovery. Here the client's first goal
+    response and first result response are lost on arrival (each lands in a future nobody
+    waits on): the client sees the goal listed on the action's status topic, goes on with
+    a handle of its own, sees the goal end without a result, asks again, and gets the
+    jump's result. A late response to the recovered goal is ignored, not an error."""
+    from rclpy.task import Future
+
+    r = rig("sim", sim__realtime=False)
+    action_client = r.client._client
+    lost: dict[str, int] = {"goal": 0, "result": 0}
+    real_send, real_result = action_client.send_goal_async, action_client._get_result_async
+
+    def lose(pending: dict[int, Any], future: Any, what: str) -> None:
+        if lost[what] == 0:
+            seq = next(s for s, f in pending.items() if f is future)
+            pending[seq] = Future()  # the response is taken, and lost to the caller
+            lost[what] += 1
+
+    def send_goal_async(*args: Any, **kwargs: Any) -> Any:
+        future = real_send(*args, **kwargs)
+        lose(action_client._pending_goal_requests, future, "goal")
+        return future
+
+    def get_result_async(goal_handle: Any) -> Any:
+        future = real_result(goal_handle)
+        lose(action_client._pending_result_requests, future, "result")
+        return future
+
+    monkeypatch.setattr(action_client, "send_goal_async", send_goal_async)
+    monkeypatch.setattr(action_client, "_get_result_async", get_result_async)
+    plan = plans["poppy_seeds"]
+    out = r.run(plan)
+    assert lost == {"goal": 1, "result": 1}
+    assert out.success and out.result.status == "succeeded", out.result.message
+    assert out.result.plan_id == plan.id and out.result.samples_sent > 0
+    # the next goal goes the ordinary way
+    again = r.run(plan, dry_run=True)
+    assert again.success and again.result.status == "dry_run"

@@ -463,7 +463,7 @@ class ExecuteJumpClient:
                 # The server lists the goal (it accepted it) but its response did not
                 # arrive: a service response can be lost to DDS discovery. Go on with a
                 # handle of our own; status and result work by the goal id.
-                handle = self._recovered_handle(goal_id)
+                handle = self._recovered_handle(goal_id, send)
                 break
         if handle is None:
             handle = send.result()
@@ -527,11 +527,16 @@ class ExecuteJumpClient:
                 return apex, bag
             self._executor.spin_once(timeout_sec=0.05)
 
-    def _recovered_handle(self, goal_id: Any) -> Any:
-        """A client goal handle for an accepted goal whose response was lost."""
+    def _recovered_handle(self, goal_id: Any, send: Any) -> Any:
+        """A client goal handle for an accepted goal whose response (the future ``send``)
+        was lost. rclpy has no public way to adopt a goal: the handle is registered as
+        rclpy's own response handler would, and the pending request is dropped, so a
+        response that does come after all is ignored (rclpy warns) instead of raising
+        "Two goals were accepted with the same ID"."""
         response = ExecuteJump.Impl.SendGoalService.Response()
         response.accepted = True
         handle = ClientGoalHandle(self._client, goal_id, response)
+        self._client._remove_pending_goal_request(send)
         self._client._goal_handles[bytes(goal_id.uuid)] = weakref.ref(handle)
         self._recovered = handle  # the client keeps only a weak reference
         return handle
