@@ -88,10 +88,12 @@ __all__ = [
 
 VERIFY_TOLERANCE = 0.002  # relative hop-height miss accepted without a correcting re-solve
 MAX_CORRECTIONS = 5  # hop miss, limits and contact widening may each need some
-# The check is 0.2 % of the hop (120 um at 60 mm); at 1e-6 the simulated hop is
-# within 1e-7 m of an rtol 1e-10 run and the simulation 30-40 % faster than at 1e-8.
-VERIFY_RTOL = 1e-6
-VERIFY_ATOL = 1e-10
+# The check is 0.2 % of the hop (20 um at 10 mm, 120 um at 60 mm). At 1e-5 the simulated
+# hop is within 1.3 um of an rtol 1e-10 run, the limit ratios within 4e-5 (LIMIT_BACKOFF
+# leaves 2e-3), with the same events, landings and landing choice (both terrains, 10-90
+# mm), and verification and landing are ~20 % faster than at 1e-6 (bench/README.md).
+VERIFY_RTOL = 1e-5
+VERIFY_ATOL = 1e-9
 LIMIT_BACKOFF = 0.998  # extra tightening when a limit is overshot between nodes
 # Factor widening the contact margins of the next solve when the executed trajectory
 # makes a contact change that is not in the phase schedule (a lift-off between nodes).

@@ -135,11 +135,13 @@ def test_verify_reports_the_miss_of_a_deliberately_offset_target(rigid, on_targe
     assert abs(shifted.miss_m - exact.miss_m - OFFSET_M) < 0.15 * OFFSET_M
     assert not shifted.passed and shifted.within_limits
     assert shifted.miss_m == shifted.hop_height_m - TARGET_M
-    # The hop and peaks it reports are the simulator's, at a 100 times finer tolerance.
+    # The hop and peaks it reports are the simulator's, at a 1000 times finer tolerance:
+    # the verification's rtol 1e-5 puts its hop within ~1.5 um (its check is 0.2 %, here
+    # 108 um).
     solution = offset.solution
     command = package_plan(PackageInput(rigid, solution, TARGET_M)).command()
     fine = simulate(rigid, command, saturate_current=False)
-    assert abs(shifted.hop_height_m - fine.hop_height_m) < 1e-6
+    assert abs(shifted.hop_height_m - fine.hop_height_m) < 3e-6
     during = fine.time_s <= solution.time_s[-1]
     peak_force = np.abs(fine.motor_force_n[during]).max()
     assert abs(shifted.force_excess - peak_force / rigid.limits.max_motor_force_n) < 1e-3
