@@ -451,10 +451,13 @@ def _held_from_s(command: HermiteCommand) -> float:
     return float(t[k]) if v[k] == 0.0 else float(t[-1])
 
 
+_GRID_FRACTIONS = np.linspace(0.0, 1.0, GRID_POINTS + 1)[1:]  # as the plant's dense grid
+
+
 def _step_grid(t_a: float, t_b: float) -> FloatArray:
     """The sample times :meth:`Plant.advance_to` records from t_a to t_b (chunks of at
     most MAX_CHUNK_S, GRID_POINTS outputs each, a chunk's end exactly)."""
-    fractions = np.linspace(0.0, 1.0, GRID_POINTS + 1)[1:]
+    fractions = _GRID_FRACTIONS
     times = []
     t = t_a
     while t < t_b:
