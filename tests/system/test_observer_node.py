@@ -143,12 +143,13 @@ def test_the_image_path_rendered_frames_tracked_and_recorded(tmp_path: Path) -> 
         while not bags_in(tmp_path / "bags") and time.monotonic() < deadline:
             time.sleep(0.1)
         observer.wait_for("apex", 30.0)
-        # The jump's bag is the first (a batch trailing the end by over a second can
-        # still open a second one: a known defect of the observer).
         bag = bags_in(tmp_path / "bags")[0]
         deadline = time.monotonic() + 30.0
         while not (bag / "metadata.yaml").is_file() and time.monotonic() < deadline:
             time.sleep(0.1)
+        # One jump, one bag: batches trailing its end, however late, open no other.
+        time.sleep(2.0)
+        assert bags_in(tmp_path / "bags") == [bag]
         info = bag_info(bag)
         counts = {t.name: t.message_count for t in info.topics}
         # A frame per camera sample is published; some may be lost to the keep-last
