@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import collections
 import json
+import math
 import os
 import sys
 import threading
@@ -84,7 +85,8 @@ _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING)
 _TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
 #: A stream batch of a plan whose jump has ended belongs to that jump (a late one: the
 #: last batches trail the goal's end) when it arrives within this long [s] of the end, or
-#: when its samples go on past the last one of that jump, however late it comes. Any
+#: when its samples go on past the last one that jump had on the same topic, however
+#: late it comes (the camera's batches have been seen 3 s behind the actuator's). Any
 #: other batch of the plan starts a jump of its own: a replay of its bag (`bag play`,
 #: which begins later than this) or the plan executed again, both from the start of the
 #: plan's time axis.
@@ -93,13 +95,16 @@ LATE_MESSAGE_WINDOW_S = 1.0
 ENDED_KEPT = 100
 
 
-def _belongs_to_ended(times: Any, ended_monotonic_s: float, last_time_s: float | None
-                      ) -> bool:
-    """True when a stream batch of an ended jump's plan is a late one of that jump (see
-    LATE_MESSAGE_WINDOW_S), False when it starts a new jump of the plan."""
+def _belongs_to_ended(topic: str, times: Any, ended_monotonic_s: float,
+                      last_time_s: dict[str, float]) -> bool:
+    """True when a stream batch on ``topic`` of an ended jump's plan is a late one of that
+    jump (see LATE_MESSAGE_WINDOW_S), False when it starts a new jump of the plan. A
+    topic the jump had no samples on has nothing to go by: late (a replay brings the
+    topics its jump had)."""
     if time.monotonic() - ended_monotonic_s < LATE_MESSAGE_WINDOW_S or len(times) == 0:
         return True
-    return last_time_s is not None and float(times[0]) > last_time_s
+    last = last_time_s.get(topic)
+    return last is None or float(times[0]) > last
 
 
 @dataclass
@@ -112,7 +117,8 @@ class _Jump:
     bag_failed: bool = False
     ended_at: float | None = None  # time.monotonic() of the goal's end
     last_message: float = field(default_factory=time.monotonic)
-    last_time_s: float | None = None  # the latest sample time of its stream batches
+    # The latest sample time of its stream batches, per topic.
+    last_time_s: dict[str, float] = field(default_factory=dict)
     result: Any = None  # ExecuteJump.Result
     result_done: bool = False
     track_t: list[np.ndarray] = field(default_factory=list)
@@ -147,9 +153,9 @@ class ObserverNode(SuiteNode):
         self._frame_track: collections.deque[tuple[float, float]] = collections.deque(
             maxlen=FRAMES_KEPT)
         # (receive time [s], times, heights) of recent /rod_track batches with no plan id.
-        # Each ended jump's plan: (time.monotonic() of its end, its last sample time or
-        # None): its late batches open no new bag.
-        self._ended: dict[str, tuple[float, float | None]] = {}
+        # Each ended jump's plan: (time.monotonic() of its end, its last sample time per
+        # topic): its late batches open no new bag.
+        self._ended: dict[str, tuple[float, dict[str, float]]] = {}
         self._idle_track: collections.deque[tuple[float, np.ndarray, np.ndarray]] = (
             collections.deque())
         if self._track_frames:
@@ -259,7 +265,8 @@ class ObserverNode(SuiteNode):
                 return
             jump = self._jump
             ended = self._ended.get(plan_id)
-            if jump is None and ended is not None and _belongs_to_ended(msg.time, *ended):
+            if jump is None and ended is not None and _belongs_to_ended(topic, msg.time,
+                                                                        *ended):
                 return  # a late batch of a jump already ended: no second bag for it
             if plan_id:
                 if jump is None or (jump.plan_id and jump.plan_id != plan_id):
@@ -278,8 +285,8 @@ class ObserverNode(SuiteNode):
                 jump.last_message = time.monotonic()
                 if len(msg.time) and plan_id == jump.plan_id:
                     last = float(msg.time[-1])
-                    if jump.last_time_s is None or last > jump.last_time_s:
-                        jump.last_time_s = last
+                    if last > jump.last_time_s.get(topic, -math.inf):
+                        jump.last_time_s[topic] = last
             self._record(topic, raw)
             if topic != topics.ROD_TRACK_TOPIC:
                 return

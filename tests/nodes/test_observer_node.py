@@ -246,11 +246,12 @@ def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_sk
 
 def test_a_late_batch_of_an_ended_jump_opens_no_bag_and_a_replay_does(
         ros_context: Any, spin_in_thread: Any, tmp_path: Path) -> None:
-    """After a stream's jump has ended (idle_timeout_s), a batch of its plan that goes on
-    along its time axis, 2 s after the end, is a late one of that jump: no second bag.
-    The same stream sent again from its first sample (a `bag play` of it) is a jump of its
-    own: a second bag, with its own apex."""
-    from terrain_msgs.msg import RodTrackBatch
+    """After a stream's jump has ended (idle_timeout_s), a camera batch of its plan that
+    goes on along the camera's time axis, 2 s after the end, is a late one of that jump:
+    no second bag, although the jump's actuator batches went further in time (camera
+    batches have trailed them by 3 s). The same stream sent again from its first sample
+    (a `bag play` of it) is a jump of its own: a second bag, with its own apex."""
+    from terrain_msgs.msg import ActuatorStateBatch, RodTrackBatch
 
     from terrain_jump.observation.synthetic import SyntheticJump, synthetic_track
 
@@ -265,6 +266,8 @@ def test_a_late_batch_of_an_ended_jump_opens_no_bag_and_a_replay_does(
                             qos_profile(topics.JUMP_BAG_QOS))
     pub = obs.create_publisher(RodTrackBatch, topics.ROD_TRACK_TOPIC,
                                qos_profile(topics.ROD_TRACK_QOS))
+    actuator_pub = obs.create_publisher(ActuatorStateBatch, topics.ACTUATOR_STATE_TOPIC,
+                                        qos_profile(topics.ACTUATOR_STATE_QOS))
     spinner = MultiThreadedExecutor(num_threads=2, context=ros_context)
     spinner.add_node(obs)
     spin_in_thread(spinner)
@@ -284,6 +287,10 @@ def test_a_late_batch_of_an_ended_jump_opens_no_bag_and_a_replay_does(
                 pub.publish(RodTrackBatch(plan_id="lab-jump-2", time=list(map(float, bt)),
                                           rod_height=list(map(float, bh))))
                 time.sleep(0.005)
+            ahead = [float(t[-1]) + 0.5] * 4  # the actuator's samples, ahead of the camera's
+            actuator_pub.publish(ActuatorStateBatch(
+                plan_id="lab-jump-2", time=ahead, z_d=[0.0] * 4, actuator_position=[0.0] * 4,
+                actuator_velocity=[0.0] * 4, motor_current=[0.0] * 4))
 
         time.sleep(0.5)
         stream()
