@@ -1,10 +1,16 @@
 #!/usr/bin/env bash
-# pytest as `make test` runs it, in two runs that together run every test once:
+# pytest as `make test` runs it, in runs that together run every test once:
 #   1. the ROS-free selection (-m "not ros") with nothing of ROS in the environment
 #      and ROS imports blocked (TERRAIN_JUMP_NO_ROS=1): the core runs without ROS;
-#   2. the ROS selection (-m ros) in the workspace's environment (tools/ws_env.sh).
-# Extra arguments go to both runs (e.g. -k comms; a -m EXPR is and-ed with each). A run that selects nothing is
-# fine as long as the other ran something; pytest collecting nothing in both fails.
+#      a. its tests not marked `timing`, in parallel (pytest-xdist, one worker per
+#         core, a test module's tests on one worker: its module fixtures are made once);
+#      b. its `timing` tests (paced on the wall clock: tests/core/conftest.py), alone;
+#   2. the ROS selection (-m ros) in the workspace's environment (tools/ws_env.sh),
+#      one test at a time (DDS discovery and real-time jumps).
+# Extra arguments go to every run (e.g. -k comms; a -m EXPR is and-ed with each). A run
+# that selects nothing is fine as long as another ran something; pytest collecting
+# nothing in all of them fails. PYTEST_WORKERS: run 1a's worker count (default auto: one
+# per core; 0: no parallel run, as for --pdb).
 set -uo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
@@ -20,20 +26,36 @@ while [ $# -gt 0 ]; do
 done
 mark() { if [ -n "$user_mark" ]; then echo "($1) and ($user_mark)"; else echo "$1"; fi; }
 
-echo "[test] pytest, ROS-free selection (-m 'not ros', ROS imports blocked)"
-env -u AMENT_PREFIX_PATH -u CMAKE_PREFIX_PATH -u LD_LIBRARY_PATH -u PYTHONPATH \
-  -u COLCON_PREFIX_PATH -u TERRAIN_JUMP_WS_ACTIVE TERRAIN_JUMP_NO_ROS=1 \
-  "$PY" -m pytest -m "$(mark 'not ros')" "${args[@]}"
+no_ros() {
+  env -u AMENT_PREFIX_PATH -u CMAKE_PREFIX_PATH -u LD_LIBRARY_PATH -u PYTHONPATH \
+    -u COLCON_PREFIX_PATH -u TERRAIN_JUMP_WS_ACTIVE TERRAIN_JUMP_NO_ROS=1 "$@"
+}
+workers=${PYTEST_WORKERS:-auto}
+parallel=()
+if [ "$workers" != 0 ] && "$PY" -c 'import xdist' 2>/dev/null; then
+  parallel=(-n "$workers" --dist loadfile)
+fi
+
+echo "[test] pytest, ROS-free selection (-m 'not ros and not timing', ROS imports blocked," \
+  "${parallel[*]:-not in parallel})"
+no_ros "$PY" -m pytest -m "$(mark 'not ros and not timing')" "${parallel[@]}" "${args[@]}"
 core=$?
+
+echo "[test] pytest, ROS-free selection paced on the wall clock (-m 'not ros and timing'," \
+  "ROS imports blocked, alone)"
+no_ros "$PY" -m pytest -m "$(mark 'not ros and timing')" "${args[@]}"
+timing=$?
 
 echo "[test] pytest, ROS selection (-m ros, workspace environment)"
 # shellcheck disable=SC1091
 source tools/ws_env.sh && python -m pytest -m "$(mark ros)" "${args[@]}"
 ros=$?
 
-# 5 = no test collected: acceptable for one run of a selection, not for both.
-if [ "$core" -eq 5 ] && [ "$ros" -eq 5 ]; then echo "[test] no test selected" >&2; exit 5; fi
-for code in "$core" "$ros"; do
+# 5 = no test collected: acceptable for some runs of a selection, not for all.
+if [ "$core" -eq 5 ] && [ "$timing" -eq 5 ] && [ "$ros" -eq 5 ]; then
+  echo "[test] no test selected" >&2; exit 5
+fi
+for code in "$core" "$timing" "$ros"; do
   if [ "$code" -ne 0 ] && [ "$code" -ne 5 ]; then exit "$code"; fi
 done
 exit 0

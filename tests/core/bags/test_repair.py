@@ -173,6 +173,7 @@ time.sleep(600)
 """
 
 
+@pytest.mark.timing  # the writer's flush interval against the child's pace
 def test_the_timed_flush_alone_keeps_a_killed_recording(tmp_path: Path,
                                                         child_helpers: Path) -> None:
     """No explicit flush: the writer's own flush interval bounds what a SIGKILL loses."""

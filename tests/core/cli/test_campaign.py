@@ -118,6 +118,7 @@ def test_a_small_fast_campaign_runs_and_resumes(cli, tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timing  # the Ctrl-C must come while jobs remain: a stalled test process misses it
 def test_ctrl_c_keeps_the_finished_jumps_and_the_rerun_does_the_rest(tmp_path: Path) -> None:
     import os
     import signal
