@@ -86,7 +86,9 @@ class Bench:
         self.client = ExecuteJumpClient(node_name="observer_test_client")
         self.client.wait_for_server(WAIT_S)
 
-    def jump(self, plan: Plan) -> Any:
+    def jump(self, plan: Plan, *, bag_expected: bool = True) -> Any:
+        """Execute ``plan``; wait for its bag on /jump_bag (``bag_expected``) or else for
+        its apex on /apex."""
         msg = conversions.plan_to_msg(plan)
         self.plan_pub.publish(msg)
         time.sleep(0.3)  # the latched plan reaches the observer before the goal
@@ -96,9 +98,12 @@ class Bench:
         decoy.id, decoy.terrain = "decoy-plan", "rigid"
         self.plan_pub.publish(decoy)
         time.sleep(0.3)
-        out = self.client.execute(self.client.goal(msg), WAIT_S)
+        # (No bag expected: the client need not wait for one either.)
+        out = self.client.execute(self.client.goal(msg), WAIT_S,
+                                  observer_wait_s=5.0 if bag_expected else 0.0)
+        announced = self.bags if bag_expected else self.apexes
         deadline = time.monotonic() + 20.0
-        while not self.bags and time.monotonic() < deadline:
+        while not announced and time.monotonic() < deadline:
             time.sleep(0.05)
         return out
 
@@ -181,12 +186,15 @@ def test_a_bag_dir_that_cannot_be_written_is_reported_and_observing_goes_on(
         bench: Any, plan: Plan) -> None:
     # /sys refuses new directories even to root (chmod would not stop root).
     b = bench(Path("/sys/terrain_jump_test_bags"))
-    out = b.jump(plan)
+    out = b.jump(plan, bag_expected=False)
     assert out.success, out.result.message  # the executor is not affected
     deadline = time.monotonic() + 10.0
     while not b.apexes and time.monotonic() < deadline:
         time.sleep(0.05)
     assert b.apexes and b.apexes[0].plan_id == plan.id
+    # The observer announces a jump's bag right after its apex (one call,
+    # ObserverNode._finish): a bag announced at all would be here well within this.
+    time.sleep(2.0)
     assert not b.bags
     recorder = b.observer._recorder
     assert recorder.errors >= 1 and "/sys/terrain_jump_test_bags" in recorder.last_error

@@ -285,6 +285,9 @@ class ExecuteOutcome:
 #: How long a goal's (or a finished goal's result) response may lag its status before
 #: the client takes it as lost [s].
 RESPONSE_GRACE_S = 3.0
+#: How long an apex may trail its jump's bag on arrival before the client takes it that
+#: the observer found none [s] (the observer publishes the apex first).
+APEX_AFTER_BAG_S = 0.5
 _TERMINAL_STATUSES = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED,
                       GoalStatus.STATUS_ABORTED)
 
@@ -513,17 +516,26 @@ class ExecuteJumpClient:
 
     def _observed(self, plan_id: str, wait_s: float) -> tuple[Any, str]:
         """The observer's /apex and /jump_bag of ``plan_id``, waiting up to ``wait_s`` when
-        an observer publishes them (no observer: (None, "") at once)."""
+        an observer publishes them (no observer: (None, "") at once).
+
+        The observer publishes a jump's apex before its bag (ObserverNode._finish), so a
+        bag with no apex means the fit found none: after APEX_AFTER_BAG_S more (DDS
+        delivers the two topics apart) the wait ends there, not at ``wait_s``."""
         from terrain_jump.bags.naming import bag_name_matches_plan
 
         deadline = time.monotonic() + wait_s
+        bag_alone_since: float | None = None
         while True:
             apex = next((a for a in reversed(self._apexes) if a.plan_id == plan_id), None)
             bag = next((b for b in reversed(self._bags)
                         if bag_name_matches_plan(b, plan_id)), "")
             observer = (self._apex_sub.get_publisher_count() > 0
                         or self._bag_sub.get_publisher_count() > 0)
-            if (apex is not None and bag) or not observer or time.monotonic() >= deadline:
+            now = time.monotonic()
+            if bag and apex is None and bag_alone_since is None:
+                bag_alone_since = now
+            no_apex = bag_alone_since is not None and now - bag_alone_since >= APEX_AFTER_BAG_S
+            if (apex is not None and bag) or no_apex or not observer or now >= deadline:
                 return apex, bag
             self._executor.spin_once(timeout_sec=0.05)
 
