@@ -121,16 +121,24 @@ def serve(suffix: str) -> int:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
+    # As the suite's nodes do (terrain_jump.ros.node.run_node): a Python handler and
+    # spin_once with a time-out, so the handler runs (executor.spin() waits in rcl for
+    # ever, and neither SIGINT nor SIGTERM ended it: the fixture waited 10 s, then killed).
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+               signal_handler_options=SignalHandlerOptions.NO)
     node = make_server_node(ctx, suffix)
     executor = MultiThreadedExecutor(num_threads=4, context=ctx)
     executor.add_node(node)
-    signal.signal(signal.SIGTERM, lambda *_: ctx.try_shutdown())
     print(READY, flush=True)
     try:
-        executor.spin()
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
