@@ -35,15 +35,25 @@ TARGETS_PER_TERRAIN = 30
 REQUEST_ITERATION_BOUND = 8 * DIRECT_MAX_ITER + continuation.REQUEST_ITERATION_BUDGET
 
 
-def find_range(terrain: str, scratch: Path) -> tuple[float, float, str]:
-    """(low, high, cache subdirectory name) from `terrain-jump reach --json`."""
-    done = subprocess.run(
+def find_ranges(terrains: tuple[str, ...], scratch: Path) -> dict[str, tuple[float, float, str]]:
+    """Per terrain, (low, high, cache subdirectory name) from `terrain-jump reach --json`,
+    the terrains' runs side by side (the search is bounded by iterations, not time, so
+    it finds the same range however loaded the machine is)."""
+    runs = {terrain: subprocess.Popen(
         [str(TERRAIN_JUMP), "reach", "--terrain", terrain, "--json", "--cache-dir",
-         str(scratch)], capture_output=True, text=True, env=bare_env(), timeout=600)
-    assert done.returncode == 0, done.stderr
-    found = json.loads(done.stdout)
-    return (found["lowest_apex_height_m"], found["highest_apex_height_m"],
-            Path(found["cache_directory"]).name)
+         str(scratch)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=bare_env()) for terrain in terrains}
+    found = {}
+    for terrain, run in runs.items():
+        try:
+            stdout, stderr = run.communicate(timeout=600)
+        finally:
+            run.kill()
+        assert run.returncode == 0, stderr
+        out = json.loads(stdout)
+        found[terrain] = (out["lowest_apex_height_m"], out["highest_apex_height_m"],
+                          Path(out["cache_directory"]).name)
+    return found
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +66,7 @@ def suite(tmp_path_factory: pytest.TempPathFactory,
           ranges: dict[str, tuple[float, float]]) -> Iterator[Suite]:
     tmp = tmp_path_factory.mktemp("reach_suite")
     scratch, cache = tmp / "scratch", tmp / "cache"
-    for terrain in TERRAINS:
-        low, high, name = find_range(terrain, scratch)
+    for terrain, (low, high, name) in find_ranges(TERRAINS, scratch).items():
         ranges[terrain] = (low, high)
         (cache / name).mkdir(parents=True)
         shutil.copy(scratch / name / "reachable.json", cache / name / "reachable.json")
