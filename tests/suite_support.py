@@ -13,6 +13,11 @@ import time
 from pathlib import Path
 
 TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
+#: Environment of a node process a test kills with SIGKILL: its DDS participant's lease
+#: is 2 s (Fast DDS's default: 20 s), so the others' graph drops it 2 s after the kill
+#: instead of 20 (tests/system/helpers/fastdds_short_lease.xml).
+SHORT_LEASE_ENV = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(
+    Path(__file__).resolve().parent / "system" / "helpers" / "fastdds_short_lease.xml")}
 
 
 def bare_env(domain: int | str | None = None) -> dict[str, str]:

@@ -24,6 +24,7 @@ pytest.importorskip("rclpy")
 pytest.importorskip("terrain_msgs.action")
 
 from suite_support import (  # noqa: E402
+    SHORT_LEASE_ENV,
     TERRAIN_JUMP,
     ExecutorProcess,
     Suite,
@@ -143,7 +144,8 @@ def test_the_executor_killed_mid_jump_starts_clean_again(tmp_path: Path) -> None
     # A domain of its own: the module's suite (its own executor) may still be running.
     domain = other_domain()
     env = {"ROS_DOMAIN_ID": str(domain)}
-    first = ExecutorProcess(tmp_path, env=env, name="first")
+    # A short DDS lease: the killed executor leaves the graph 2 s after the kill, not 20.
+    first = ExecutorProcess(tmp_path, env=env | SHORT_LEASE_ENV, name="first")
     try:
         first.wait_ready(WAIT_S)
         feedback: list[Any] = []

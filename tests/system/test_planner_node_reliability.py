@@ -19,7 +19,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("terrain_msgs.srv")
 
-from suite_support import HOLD_ENV, PlannerProcess  # noqa: E402
+from suite_support import HOLD_ENV, SHORT_LEASE_ENV, PlannerProcess  # noqa: E402
 from terrain_jump import topics  # noqa: E402
 from terrain_jump.ros.clients import NoServiceError, PlanJumpClient  # noqa: E402
 
@@ -188,7 +188,8 @@ def test_a_client_notices_a_vanished_server(tmp_path: Path, planners: Any) -> No
     """A call whose server died kept waiting for its whole limit (140 s)."""
     hold = tmp_path / "hold"
     hold.touch()
-    p = planners(env={HOLD_ENV: str(hold)})
+    # A short DDS lease: the killed planner leaves the graph 2 s after the kill, not 20.
+    p = planners(env={HOLD_ENV: str(hold), **SHORT_LEASE_ENV})
     p.wait_ready()
     with PlanJumpClient(node_name="vanish_test_client") as client:
         client.wait_for_service(20.0)
