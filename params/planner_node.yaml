@@ -32,3 +32,8 @@ planner_node:
     # first time, kept in cache_dir). Requests are served between its solves.
     # Read-only.
     prefill_cache: true
+    # [s] how long start-up looks for another /plan_jump server on this ROS
+    # domain before serving; one that answers makes this node refuse to start
+    # (two planners would share the requests). DDS discovery on a loaded machine
+    # or network may take seconds. Range 0.1..60. Read-only.
+    discovery_wait_s: 3.0

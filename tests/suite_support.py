@@ -13,6 +13,10 @@ import time
 from pathlib import Path
 
 TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
+#: The planner's discovery_wait_s in the tests' suites and planner processes (shipped:
+#: 3 s): each runs alone on its domain, where DDS discovery takes a fraction of this. The
+#: tests of the refusal of a second planner give the second one the shipped value.
+TEST_DISCOVERY_WAIT_S = 0.5
 #: Environment of a node process a test kills with SIGKILL: its DDS participant's lease
 #: is 2 s (Fast DDS's default: 20 s), so the others' graph drops it 2 s after the kill
 #: instead of 20 (tests/system/helpers/fastdds_short_lease.xml).
@@ -64,14 +68,16 @@ def start_suite(tmp: Path, planner_params: dict[str, object], *,
                 ready_timeout_s: float = 60.0, env: dict[str, str] | None = None,
                 executor_params: dict[str, object] | None = None, profile: str = "sim",
                 other_params: dict[str, dict[str, object]] | None = None) -> Suite:
-    """Launch a suite profile (default sim) with a planner_node override file; wait until
-    the planner is ready. ``env``: variables added to the fresh shell's environment (the
-    nodes inherit them); ``executor_params``: the executor_node's overrides (nested maps for
-    a plugin's); ``other_params``: other nodes' overrides by node name."""
+    """Launch a suite profile (default sim) with a planner_node override file
+    (discovery_wait_s TEST_DISCOVERY_WAIT_S unless given); wait until the planner is
+    ready. ``env``: variables added to the fresh shell's environment (the nodes inherit
+    them); ``executor_params``: the executor_node's overrides (nested maps for a
+    plugin's); ``other_params``: other nodes' overrides by node name."""
     import yaml
 
     override = tmp / "override.yaml"
-    sections: dict[str, object] = {"planner_node": {"ros__parameters": dict(planner_params)}}
+    planner = {"discovery_wait_s": TEST_DISCOVERY_WAIT_S, **planner_params}
+    sections: dict[str, object] = {"planner_node": {"ros__parameters": planner}}
     # The observer's bags stay in the test's directory, never in the user's home.
     sections["observer_node"] = {"ros__parameters": {"bag_dir": str(tmp / "bags")}}
     if executor_params:
@@ -120,14 +126,16 @@ class PlannerProcess:
     """The real planner node as a process of its own (no launcher), logging to a file.
 
     ``params``: its parameter overrides (cache_dir defaults to ``tmp/cache``, the
-    prefill is off); ``env``: variables added to a fresh shell's environment.
+    prefill is off, discovery_wait_s is TEST_DISCOVERY_WAIT_S); ``env``: variables added
+    to a fresh shell's environment.
     """
 
     def __init__(self, tmp: Path, params: dict[str, object] | None = None, *,
                  env: dict[str, str] | None = None, name: str = "planner") -> None:
         from terrain_jump.suite import launcher, workspace
 
-        values: dict[str, object] = {"cache_dir": str(tmp / "cache"), "prefill_cache": False}
+        values: dict[str, object] = {"cache_dir": str(tmp / "cache"), "prefill_cache": False,
+                                     "discovery_wait_s": TEST_DISCOVERY_WAIT_S}
         values.update(params or {})
         self.params_file = tmp / f"{name}.yaml"
         body = "".join(f"    {k}: {v!r}\n" for k, v in values.items())

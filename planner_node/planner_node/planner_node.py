@@ -34,7 +34,8 @@ exists, so tests can hold a request open deterministically. Never set it in use.
 Parameters (all declared with ranges; see params/planner_node.yaml and the
 ROS-free table terrain_jump.ros.parameters.PLANNER_PARAMETERS):
 ``params_dir``, ``default_terrain``, ``default_nodes_per_phase``,
-``default_time_limit_s``, ``max_time_limit_s``, ``cache_dir``, ``prefill_cache``.
+``default_time_limit_s``, ``max_time_limit_s``, ``cache_dir``, ``prefill_cache``,
+``discovery_wait_s``.
 The ``default_*`` and ``max_time_limit_s`` may be changed at run time (``ros2
 param set``; refusals quote the current values); the others are read-only.
 
@@ -81,9 +82,6 @@ class _Job:
 #: The table lives in the core (ROS-free), so `terrain-jump launch --params` checks
 #: overrides against it exactly as rclpy does here.
 PARAMETERS: tuple[ParameterSpec, ...] = PLANNER_PARAMETERS
-#: How long start-up looks for another /plan_jump server on the domain [s], counted
-#: from the node's creation (the parameter files load meanwhile).
-DISCOVERY_WAIT_S = 3.0
 #: Tries, and how long each waits [s], of asking a listed /plan_jump server to answer.
 PROBE_ATTEMPTS = 3
 PROBE_WAIT_S = 0.7
@@ -225,7 +223,9 @@ class PlannerNode(SuiteNode):
         """Refuse to start beside another /plan_jump server: two would share the requests."""
         probe = self._probe
         try:
-            left_s = DISCOVERY_WAIT_S - (time.monotonic() - self._probe_since)
+            # Counted from the node's creation (the parameter files load meanwhile).
+            wait_s = float(self.get_parameter("discovery_wait_s").value)
+            left_s = wait_s - (time.monotonic() - self._probe_since)
             found = probe.wait_for_service(timeout_sec=max(left_s, 0.1))
             # The graph can still list a planner that was killed a moment ago: only one
             # that answers (an invalid request, refused at once) counts.

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 
+from suite_support import TEST_DISCOVERY_WAIT_S
 from terrain_jump import params, resources
 from terrain_jump.errors import ResourceError
 from terrain_jump.suite import launcher, workspace
@@ -414,7 +415,7 @@ def test_planner_node_plans_from_an_installed_workspace_without_a_checkout(
     overrides = tmp_path / "overrides.yaml"
     overrides.write_text(
         "planner_node:\n  ros__parameters:\n    prefill_cache: false\n"
-        f"    cache_dir: {tmp_path / 'cache'}\n"
+        f"    cache_dir: {tmp_path / 'cache'}\n    discovery_wait_s: {TEST_DISCOVERY_WAIT_S}\n"
     )
     exe = launcher.find_executable("planner_node", "planner_node", env)
     command = launcher.node_command(

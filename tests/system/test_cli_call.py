@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("terrain_msgs.srv")
 
-from suite_support import bare_env  # noqa: E402
+from suite_support import TEST_DISCOVERY_WAIT_S, bare_env  # noqa: E402
 from terrain_jump.plan import load_plan  # noqa: E402
 
 TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
@@ -102,7 +102,8 @@ def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[subprocess.Popen
     override = tmp / "override.yaml"
     override.write_text(
         "planner_node:\n  ros__parameters:\n"
-        f"    cache_dir: {str(tmp / 'cache')!r}\n    prefill_cache: false\n",
+        f"    cache_dir: {str(tmp / 'cache')!r}\n    prefill_cache: false\n"
+        f"    discovery_wait_s: {TEST_DISCOVERY_WAIT_S}\n",
         encoding="utf-8",
     )
     out = (tmp / "launch.out").open("w")

@@ -22,8 +22,13 @@ pytest.importorskip("terrain_msgs.srv")
 from suite_support import HOLD_ENV, SHORT_LEASE_ENV, PlannerProcess  # noqa: E402
 from terrain_jump import topics  # noqa: E402
 from terrain_jump.ros.clients import NoServiceError, PlanJumpClient  # noqa: E402
+from terrain_jump.ros.parameters import PLANNER_PARAMETERS  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
+#: The shipped discovery_wait_s: the second planner of a test looks for the first as
+#: long as a planner started by a user does (the others here are alone on the domain).
+SHIPPED_DISCOVERY = {"discovery_wait_s": next(
+    p.default for p in PLANNER_PARAMETERS if p.name == "discovery_wait_s")}
 #: Markers of an unclean exit that must never reach a user.
 UNCLEAN = ("Traceback", "KeyboardInterrupt", "never retrieved", "Destroyable")
 
@@ -106,7 +111,7 @@ def test_a_second_planner_on_the_domain_is_refused(planners: Any) -> None:
     first.wait_ready()
     with PlanJumpClient(node_name="second_planner_probe") as client:
         client.wait_for_service(20.0)  # the first one is on the graph
-    second = planners()
+    second = planners(SHIPPED_DISCOVERY)
     assert second.proc.wait(timeout=60) == 1, second.output()
     assert f"another node already serves {topics.PLAN_JUMP_SERVICE}" in second.output()
     assert first.proc.poll() is None  # the first one keeps serving
@@ -118,7 +123,7 @@ def test_a_planner_killed_a_moment_ago_does_not_block_a_restart(planners: Any) -
     first.wait_ready()
     first.proc.kill()
     first.proc.wait(timeout=10)
-    second = planners()
+    second = planners(SHIPPED_DISCOVERY)
     second.wait_ready()
     assert "another node already serves" not in second.output()
 

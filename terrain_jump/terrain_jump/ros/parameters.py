@@ -73,6 +73,15 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = check_parameter_table((
         "requests are served between its solves.",
         read_only=True,
     ),
+    ParameterSpec(
+        "discovery_wait_s",
+        3.0,
+        "[s] How long start-up looks for another /plan_jump server on the domain before "
+        "serving (one that answers makes this node refuse to start); DDS discovery on a "
+        "loaded machine or network may take seconds.",
+        float_range=(0.1, 60.0),
+        read_only=True,
+    ),
 ))
 
 #: The executor node's own parameters (executor_node/executor_node/executor_node.py
