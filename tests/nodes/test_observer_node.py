@@ -200,6 +200,25 @@ def test_a_bag_dir_that_cannot_be_written_is_reported_and_observing_goes_on(
     assert recorder.errors >= 1 and "/sys/terrain_jump_test_bags" in recorder.last_error
 
 
+def _stream_observer(ros_context: Any, spin_in_thread: Any, tmp_path: Path
+                     ) -> tuple[Any, list[Any], list[str]]:
+    """An observer following streams alone (idle_timeout_s 0.5, a free apex fit over the
+    top half), spun in a thread, with the /apex and /jump_bag it publishes collected."""
+    obs = observer_node.ObserverNode(context=ros_context, argv=[], parameter_overrides=[
+        Parameter("bag_dir", value=str(tmp_path)), Parameter("idle_timeout_s", value=0.5),
+        Parameter("apex_fit_gravity", value=False), Parameter("apex_top_fraction", value=0.5)])
+    apexes: list[Any] = []
+    bags: list[str] = []
+    obs.create_subscription(ApexObservation, topics.APEX_TOPIC, apexes.append,
+                            qos_profile(topics.APEX_QOS))
+    obs.create_subscription(String, topics.JUMP_BAG_TOPIC, lambda m: bags.append(m.data),
+                            qos_profile(topics.JUMP_BAG_QOS))
+    spinner = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    spinner.add_node(obs)
+    spin_in_thread(spinner)
+    return obs, apexes, bags
+
+
 def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_skipped(
         ros_context: Any, spin_in_thread: Any, tmp_path: Path) -> None:
     """No executor, no goal status: /rod_track batches of a plan id (a lab tracker) start a
@@ -210,20 +229,9 @@ def test_a_lab_tracker_stream_alone_makes_a_jump_and_out_of_order_batches_are_sk
 
     from terrain_jump.observation.synthetic import SyntheticJump, synthetic_track
 
-    obs = observer_node.ObserverNode(context=ros_context, argv=[], parameter_overrides=[
-        Parameter("bag_dir", value=str(tmp_path)), Parameter("idle_timeout_s", value=0.5),
-        Parameter("apex_fit_gravity", value=False), Parameter("apex_top_fraction", value=0.5)])
-    apexes: list[Any] = []
-    bags: list[str] = []
-    obs.create_subscription(ApexObservation, topics.APEX_TOPIC, apexes.append,
-                            qos_profile(topics.APEX_QOS))
-    obs.create_subscription(String, topics.JUMP_BAG_TOPIC, lambda m: bags.append(m.data),
-                            qos_profile(topics.JUMP_BAG_QOS))
+    obs, apexes, bags = _stream_observer(ros_context, spin_in_thread, tmp_path)
     pub = obs.create_publisher(RodTrackBatch, topics.ROD_TRACK_TOPIC,
                                qos_profile(topics.ROD_TRACK_QOS))
-    spinner = MultiThreadedExecutor(num_threads=2, context=ros_context)
-    spinner.add_node(obs)
-    spin_in_thread(spinner)
     try:
         t, h = synthetic_track(SyntheticJump(apex_rise_m=0.05), rate_hz=1000.0,
                                noise_m=0.0002, seed=3)
@@ -263,22 +271,11 @@ def test_a_late_batch_of_an_ended_jump_opens_no_bag_and_a_replay_does(
 
     from terrain_jump.observation.synthetic import SyntheticJump, synthetic_track
 
-    obs = observer_node.ObserverNode(context=ros_context, argv=[], parameter_overrides=[
-        Parameter("bag_dir", value=str(tmp_path)), Parameter("idle_timeout_s", value=0.5),
-        Parameter("apex_fit_gravity", value=False), Parameter("apex_top_fraction", value=0.5)])
-    apexes: list[Any] = []
-    bags: list[str] = []
-    obs.create_subscription(ApexObservation, topics.APEX_TOPIC, apexes.append,
-                            qos_profile(topics.APEX_QOS))
-    obs.create_subscription(String, topics.JUMP_BAG_TOPIC, lambda m: bags.append(m.data),
-                            qos_profile(topics.JUMP_BAG_QOS))
+    obs, apexes, bags = _stream_observer(ros_context, spin_in_thread, tmp_path)
     pub = obs.create_publisher(RodTrackBatch, topics.ROD_TRACK_TOPIC,
                                qos_profile(topics.ROD_TRACK_QOS))
     actuator_pub = obs.create_publisher(ActuatorStateBatch, topics.ACTUATOR_STATE_TOPIC,
                                         qos_profile(topics.ACTUATOR_STATE_QOS))
-    spinner = MultiThreadedExecutor(num_threads=2, context=ros_context)
-    spinner.add_node(obs)
-    spin_in_thread(spinner)
 
     def wait_for(count: int, within_s: float) -> None:
         deadline = time.monotonic() + within_s

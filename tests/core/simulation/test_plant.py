@@ -365,4 +365,7 @@ def test_long_advances_in_small_windows_jump_as_in_the_widest(
     plant.advance_to(float(command.time_s[-1]))
     windows = {key[1] for key in plant._functions}
     # a plan's pieces are 3-8 ms (a few per 20 ms chunk), the sine's 0.5 ms (40 per chunk)
-    assert min(windows) <= (8 if case == "plan 60 mm" else 64)
+    if case == "plan 60 mm":
+        assert min(windows) <= 8, windows
+    else:
+        assert plant_module.WINDOW_INTERVALS in windows, windows
