@@ -168,6 +168,7 @@ def simulate(
     closed_form_settling: bool = True,
     closed_form_wait_s: float | None = None,
     prefix: RunPrefix | None = None,
+    stop_after_landings: int | None = None,
 ) -> SimulationResult:
     """Execute ``command`` open loop from rest on ``params.terrain``.
 
@@ -191,6 +192,9 @@ def simulate(
     tolerance, at several times the cost). ``closed_form_wait_s`` (if given and
     longer) replaces ``max_rest_wait_s`` once the settling is in closed form: a short
     screen of a landing can then still reach rest at little cost.
+    ``stop_after_landings`` (``until="rest"`` only): stop at the end of the first step
+    in which the foot lands more than this many times after the apex (a screen that only
+    asks whether the landing bounces; such a run is not settled and says so).
 
     ``prefix`` (see :func:`run_prefix`) is a run of the command's first samples, stopped
     at their end: the run branches from a copy of it instead of integrating that part
@@ -211,7 +215,10 @@ def simulate(
                                  rest_speed_m_per_s=rest_speed_m_per_s,
                                  max_rest_wait_s=max_rest_wait_s,
                                  closed_form_settling=closed_form_settling,
-                                 closed_form_wait_s=closed_form_wait_s)
+                                 closed_form_wait_s=closed_form_wait_s,
+                                 stop_after_landings=stop_after_landings)
+    if stop_after_landings is not None:
+        raise CommandError('stop_after_landings applies to until="rest" runs only')
     if prefix is None:
         plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
                              atol=atol, event_time_tol_s=event_time_tol_s,
@@ -270,8 +277,11 @@ def _simulate_to_rest(
     closed_form_settling: bool = True,
     closed_form_wait_s: float | None = None,
     prefix: RunPrefix | None = None,
+    stop_after_landings: int | None = None,
 ) -> SimulationResult:
     """:func:`simulate` with ``until="rest"``: one run through apex, landing and settling."""
+    if stop_after_landings is not None and stop_after_landings < 0:
+        raise CommandError(f"stop_after_landings must be >= 0, got {stop_after_landings}")
     if prefix is None:
         plant = _start_plant(params, command, saturate_current=saturate_current, rtol=rtol,
                              atol=atol, event_time_tol_s=event_time_tol_s,
@@ -283,10 +293,14 @@ def _simulate_to_rest(
     rest = plant.rest_state
     t_give_up = command.end_time_s + max_rest_wait_s
     # Up to the apex exactly as until="apex" does (one long advance), so both modes agree
-    # on the jump to the last digit; then on in steps, watching for rest.
-    steps.append(plant.advance_to(max(min(command.end_time_s + settle_time_s, t_give_up),
-                                      plant.time_s),
-                                  stop_on=("apex",), samples=True))
+    # on the jump to the last digit; then on in steps, watching for rest. (With the apex
+    # already in the prefix that advance would run through the landings at once: a run
+    # that stops at a bounce steps from there instead.)
+    if stop_after_landings is None or plant.apex_time_s is None:
+        steps.append(plant.advance_to(max(min(command.end_time_s + settle_time_s, t_give_up),
+                                          plant.time_s),
+                                      stop_on=("apex",), samples=True))
+    cut = False  # stopped at a landing beyond stop_after_landings
     quiet_since: float | None = None  # start of the current run of quiet samples
     rest_time: float | None = None
     closed: LinearSettling | None = None  # the settling in closed form, once it is certain
@@ -296,6 +310,9 @@ def _simulate_to_rest(
     closed_step: PlantStep | None = None
     t_now = plant.time_s
     while t_now < t_give_up and plant.halted is None:
+        if stop_after_landings is not None and _landings_after_apex(plant) > stop_after_landings:
+            cut = True
+            break
         if (closed_form_settling and t_now >= held_from
                 and plant.phase in model.FOOT_FIXED_PHASES):
             closed = linear_settling(params, plant.phase, t_now, plant.state,
@@ -352,6 +369,9 @@ def _simulate_to_rest(
                   else "the foot left the ground but the robot did not jump")
         if rest_time is not None:
             message = f"{jumped}; at rest from {rest_time * 1e3:.0f} ms"
+        elif cut:
+            message = (f"{jumped}; stopped at t = {t_now * 1e3:.0f} ms after more than "
+                       f"{stop_after_landings} landing(s) after the apex")
         else:
             message = (f"{jumped}; not at rest {max_rest_wait_s:g} s after the command's "
                        f"end")
@@ -362,6 +382,13 @@ def _simulate_to_rest(
     if driven_steps:
         result.extra["closed_form_driven_steps"] = float(driven_steps)
     return result
+
+
+def _landings_after_apex(plant: Plant) -> int:
+    apex = plant.apex_time_s
+    if apex is None:
+        return 0
+    return sum(1 for e in plant.events if e.name == "landing" and e.time_s > apex)
 
 
 @dataclass

@@ -317,6 +317,66 @@ def test_the_landing_screens_a_neighbours_candidate_first(rigid):
     assert again.success and again.landing_candidate == chosen
 
 
+def _full_screen_choice(params, solution, candidates):
+    """The landing rule with every candidate screened in full (written here apart from
+    plan_landing, which stops a screen at its first bounce): the first candidate, in the
+    table's order, that lands once within the limits, else the one within the limits with
+    the fewest landings and then the lowest peak force."""
+    from terrain_jump.planning import planner as pl
+    from terrain_jump.simulation.simulator import MAX_REST_WAIT_S, simulate
+
+    prefix = verify_solution(VerifyInput(params, solution, 0.0)).prefix
+    apex = float(solution.time_s[-1])
+    brake = pl._brake(solution)
+    t_pre = max(pl._pre_landing_time(params, solution), (brake[0] or [apex])[0] + 1e-3)
+    best = None
+    for index, candidate in enumerate(candidates):
+        probe = pl._whole_command(solution, pl._landing_samples(t_pre, None, candidate, brake))
+        touchdown = prefix.first_landing_s(probe, within_s=pl.LANDING_PROBE_S)
+        command = pl._whole_command(solution,
+                                    pl._landing_samples(t_pre, touchdown, candidate, brake))
+        screen = simulate(params, command, prefix=prefix, until="rest",
+                          max_rest_wait_s=pl.LANDING_SCREEN_S,
+                          closed_form_wait_s=MAX_REST_WAIT_S)
+        after = screen.time_s >= apex
+        lim = params.limits
+        landings = sum(1 for e in screen.events if e.name == "landing" and e.time_s > apex)
+        force = np.abs(screen.motor_force_n[after]).max() / lim.max_motor_force_n
+        stroke = (np.abs(screen.state("z_m") - screen.state("z_r"))[after].max()
+                  / lim.max_actuator_stroke_m)
+        rod_foot = lim.min_rod_foot_distance_m / (screen.state("z_r")
+                                                  - screen.state("z_f"))[after].min()
+        inside = max(force, stroke, rod_foot) <= 1.0
+        if inside and landings == 1:
+            return index, landings
+        key = (0.0 if inside else 1.0, landings, force)
+        if best is None or key < best[0]:
+            best = (key, index, landings)
+    return best[1], best[2]
+
+
+@pytest.mark.parametrize("bouncing_only", [False, True])
+def test_a_landing_screen_stopped_at_its_first_bounce_chooses_as_a_full_screen(
+    rigid, monkeypatch, bouncing_only
+):
+    """At 30 mm on rigid ground the table's first candidates bounce: plan_landing stops
+    their screens at the second touchdown. It takes the candidate that the rule with every
+    screen run in full takes; and with a table of bouncing candidates only, where the best
+    of the bounces is chosen, the same one as well, with its landings counted in full."""
+    from terrain_jump.planning import planner as pl
+
+    outcome = plan_jump(rigid, 0.03)
+    assert outcome.success, outcome.message
+    table = pl.LANDING_CANDIDATES
+    if bouncing_only:  # the candidates before the one chosen, which all bounce
+        table = table[: outcome.landing_candidate]
+        monkeypatch.setattr(pl, "LANDING_CANDIDATES", table)
+    landing = pl.plan_landing(pl.LandingInput(rigid, outcome.solution))
+    index, landings = _full_screen_choice(rigid, outcome.solution, table)
+    assert (landing.candidate, landing.landings) == (index, landings)
+    assert (landings > 1) == bouncing_only
+
+
 def test_a_warm_request_starts_from_the_neighbours_limit_factors(rigid):
     """At 85 mm on rigid ground the motor force overshoots its limit between nodes, so the
     plan tightens the NLP's force limit in a correcting re-solve and says by how much. A

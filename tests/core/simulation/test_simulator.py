@@ -482,3 +482,63 @@ def test_settled_on_grains_the_foot_is_deeper_and_held(
 def test_until_must_be_known() -> None:
     with pytest.raises(CommandError, match="until must be one of apex, rest"):
         simulate(params_for("rigid"), jump_command(), until="landing")
+
+
+def _landings_after_apex(result: SimulationResult) -> list[float]:
+    return [e.time_s for e in result.events
+            if e.name == "landing" and e.time_s > result.apex_time_s]
+
+
+def test_a_run_to_rest_can_stop_at_its_first_bounce(rested: dict[str, SimulationResult]) -> None:
+    """stop_after_landings=1 (what a landing screen asks): the run stops at the end of the
+    rest-watching step (50 ms) that holds the second landing after the apex, and until
+    then it is the whole run."""
+    whole = rested["rigid"]
+    landings = _landings_after_apex(whole)
+    assert len(landings) >= 3  # this command bounces on rigid ground
+    cut = simulate(params_for("rigid"), jump_command(), until="rest", stop_after_landings=1)
+    assert not cut.settled and cut.rest_time_s is None
+    assert "stopped" in cut.message and "1 landing(s) after the apex" in cut.message
+    assert _landings_after_apex(cut) == landings[:2]
+    assert landings[1] < cut.time_s[-1] <= landings[1] + 0.05 + 1e-9
+    n = len(cut.time_s)
+    np.testing.assert_array_equal(cut.time_s, whole.time_s[:n])
+    np.testing.assert_allclose(cut.states, whole.states[:, :n], rtol=0.0, atol=1e-12)
+    # A bound the run never passes changes nothing.
+    uncut = simulate(params_for("rigid"), jump_command(), until="rest",
+                     stop_after_landings=len(landings))
+    assert uncut.settled and len(uncut.time_s) == len(whole.time_s)
+
+
+def test_a_bounce_is_seen_also_when_the_apex_is_in_the_prefix() -> None:
+    """A prefix that already holds the apex: the stopping run goes on in steps from the
+    prefix's end (not in one advance through all the landings), and finds the landings
+    of the whole run to the integrator's tolerance."""
+    from terrain_jump.simulation.simulator import run_prefix
+
+    sine = jump_command()
+    # The sine, then its end held in two more samples, past the apex and to rest.
+    end = float(sine.position_m[-1])
+    command = HermiteCommand.from_samples(np.append(sine.time_s, [0.15, 0.3]),
+                                          np.append(sine.position_m, [end, end]),
+                                          np.append(sine.velocity_m_per_s, [0.0, 0.0]))
+    params = params_for("rigid")
+    whole = simulate(params, command, until="rest")
+    assert whole.apex_time_s < 0.15 and len(_landings_after_apex(whole)) >= 3
+    n = len(sine.time_s) + 1  # the prefix ends at 0.15 s, after the apex
+    prefix = run_prefix(params, HermiteCommand.from_samples(
+        command.time_s[:n], command.position_m[:n], command.velocity_m_per_s[:n]))
+    assert prefix.plant.apex_time_s is not None
+    cut = simulate(params, command, until="rest", prefix=prefix, stop_after_landings=1)
+    assert not cut.settled and "stopped" in cut.message
+    assert _landings_after_apex(cut) == pytest.approx(_landings_after_apex(whole)[:2],
+                                                      abs=1e-7)
+
+
+@pytest.mark.parametrize("until, stop, match", [
+    ("rest", -1, "stop_after_landings must be >= 0"),
+    ("apex", 1, 'stop_after_landings applies to until="rest" runs only'),
+])
+def test_bad_landing_stops_are_refused(until: str, stop: int, match: str) -> None:
+    with pytest.raises(CommandError, match=match):
+        simulate(params_for("rigid"), jump_command(), until=until, stop_after_landings=stop)
