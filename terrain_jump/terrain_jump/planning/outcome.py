@@ -80,3 +80,21 @@ class PlanOutcome:
     def success(self) -> bool:
         """True when there is a verified plan."""
         return self.status is PlanStatus.PLANNED
+
+
+# A neighbour's factors are hints to the next solve (PlanOutcome.limit_scale and
+# contact_scale, kept in the solution cache): used only inside these ranges, otherwise
+# dropped, never refused. A limit factor in (0.5, 1] (a correction that tightened a limit
+# by half or more is no starting point), a contact widening in [1, 100].
+LIMIT_SCALE_LOW, LIMIT_SCALE_HIGH = 0.5, 1.0
+CONTACT_SCALE_LOW, CONTACT_SCALE_HIGH = 1.0, 100.0
+
+
+def usable_limit_scale(factors: tuple[float, ...]) -> bool:
+    """True for two finite (force, stroke) factors in (0.5, 1]."""
+    return len(factors) == 2 and all(LIMIT_SCALE_LOW < f <= LIMIT_SCALE_HIGH for f in factors)
+
+
+def usable_contact_scale(factors: tuple[float, ...]) -> bool:
+    """True for per-phase contact widenings, each in [1, 100] (none is fine)."""
+    return all(CONTACT_SCALE_LOW <= f <= CONTACT_SCALE_HIGH for f in factors)

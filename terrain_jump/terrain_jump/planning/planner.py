@@ -45,7 +45,12 @@ from terrain_jump.commands import HermiteCommand
 from terrain_jump.params import ModelParams
 from terrain_jump.plan import Plan
 from terrain_jump.planning import nlp
-from terrain_jump.planning.outcome import PlanOutcome, PlanStatus
+from terrain_jump.planning.outcome import (
+    PlanOutcome,
+    PlanStatus,
+    usable_contact_scale,
+    usable_limit_scale,
+)
 from terrain_jump.planning.request import (
     DEFAULT_TIME_LIMIT_S,
     check_nodes,
@@ -897,16 +902,17 @@ def plan_jump(
 
 def _hint_factors(limit_scale: tuple[float, float], contact_scale: tuple[float, ...]
                   ) -> tuple[tuple[float, float], tuple[float, ...]]:
-    """A neighbour's limit factors (each in (0.5, 1]) and contact widenings (each in
-    [1, 100]), or the defaults for any that are not (they are hints: never refused)."""
+    """A neighbour's limit factors and contact widenings, or the defaults for any that
+    are not usable (outcome.usable_limit_scale, usable_contact_scale: they are hints,
+    never refused)."""
     try:
         limits = tuple(float(f) for f in limit_scale)
         contacts = tuple(float(f) for f in contact_scale)
     except (TypeError, ValueError):
         return (1.0, 1.0), ()
-    if len(limits) != 2 or not all(0.5 < f <= 1.0 for f in limits):
+    if not usable_limit_scale(limits):
         limits = (1.0, 1.0)
-    if not all(1.0 <= f <= 100.0 for f in contacts):
+    if not usable_contact_scale(contacts):
         contacts = ()
     return (limits[0], limits[1]), contacts
 

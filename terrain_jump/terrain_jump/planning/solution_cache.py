@@ -30,12 +30,14 @@ import threading
 import time
 import warnings
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from terrain_jump.files import atomic_write
 from terrain_jump.params import ModelParams
+from terrain_jump.planning.outcome import usable_contact_scale, usable_limit_scale
 
 _TARGET_FILE = re.compile(r"^target_(\d+\.\d{5})\.npz$")
 # The NLP's structure string ends in -v<variables>-g<constraints> (JumpNLP.structure).
@@ -69,24 +71,23 @@ class CachedSolution:
         self.contact_scale = contact_scale
 
 
-def _factors(data: object, name: str, size: int | None, low: float, high: float
+def _factors(data: object, name: str, usable: Callable[[tuple[float, ...]], bool]
              ) -> tuple[float, ...] | None:
-    """An entry's factor array ``name`` (``size`` values, or any number when None, each
-    in [low, high]), None when absent or not so: a hint, so a bad one is dropped, not
-    the entry."""
+    """An entry's factor array ``name`` when ``usable`` (outcome.usable_limit_scale or
+    usable_contact_scale) says so, else None (also when absent): a hint, so a bad one is
+    dropped, not the entry."""
     try:
         if name not in data:  # type: ignore[operator]
             return None
         value = np.asarray(data[name])  # type: ignore[index]
-        if value.ndim != 1 or not np.issubdtype(value.dtype, np.floating):
+        if value.ndim != 1 or not np.issubdtype(value.dtype, np.floating) or value.size > 100:
             return None
-        if (size is not None and value.size != size) or value.size > 100:
-            return None
-        if not np.all(np.isfinite(value)) or np.any(value < low) or np.any(value > high):
+        if not np.all(np.isfinite(value)):
             return None
     except _READ_ERRORS:
         return None
-    return tuple(float(v) for v in value)
+    factors = tuple(float(v) for v in value)
+    return factors if usable(factors) else None
 
 
 def _landing_candidate(data: object) -> int:
@@ -189,8 +190,8 @@ class SolutionCache:
                              np.asarray(data["lam_x"], dtype=float).copy(),
                              np.asarray(data["lam_g"], dtype=float).copy())
                     offset = float(data["target_offset"]) if "target_offset" in data else 0.0
-                    limits = _factors(data, "limit_scale", 2, 0.5, 1.0) or (1.0, 1.0)
-                    contacts = _factors(data, "contact_scale", None, 1.0, 100.0) or ()
+                    limits = _factors(data, "limit_scale", usable_limit_scale) or (1.0, 1.0)
+                    contacts = _factors(data, "contact_scale", usable_contact_scale) or ()
                     entry = CachedSolution(math.nan, guess, offset, _landing_candidate(data),
                                            (limits[0], limits[1]), contacts)
                     return guess, float(data["objective"]), entry

@@ -223,9 +223,12 @@ def test_the_limit_and_contact_factors_are_kept_and_bad_ones_are_only_hints(
     path = cache.directory / "target_0.06000.npz"
     for extra in ({}, {"limit_scale": np.array([0.9])},
                   {"limit_scale": np.array([1.5, 0.9])},
+                  # the planner's own bound (outcome.LIMIT_SCALE_LOW, exclusive)
+                  {"limit_scale": np.array([0.5, 0.9])},
                   {"limit_scale": np.array([np.nan, 0.9])},
                   {"limit_scale": np.array(["a", "b"])},
                   {"contact_scale": np.array([0.5])},
+                  {"contact_scale": np.array([2.0, 101.0])},
                   {"contact_scale": np.array([[2.0]])}):
         np.savez(path, primal=_guess()[0], lam_x=_guess()[1], lam_g=_guess()[2],
                  objective=np.array(1.0), target_offset=np.array(0.0), **extra)
