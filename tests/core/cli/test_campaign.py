@@ -128,22 +128,25 @@ def test_ctrl_c_keeps_the_finished_jumps_and_the_rerun_does_the_rest(tmp_path: P
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "terrain_jump.cli", "campaign", "--fast",
             "--plan-terrains", "rigid", "--exec-terrains", "rigid,poppy_seeds",
-            "--heights", "0.04,0.05,0.06", "--workers", "2", "--out", str(out),
+            "--heights", "0.04:0.065:0.005", "--workers", "2", "--out", str(out),
             "--no-figures"]
+    # a cache of its own: the user's may hold these plans, which makes every job fast
+    env = {**os.environ, "TERRAIN_JUMP_CACHE": str(tmp_path / "cache")}
     child = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                             text=True, start_new_session=True)
+                             text=True, start_new_session=True, env=env)
     assert child.stderr is not None
     first = child.stderr.readline()
-    assert first.startswith("[1/6]"), first
+    # 12 jobs, one per batch: a busy machine may finish a few before the signal, not all
+    assert first.startswith("[ 1/12]"), first
     os.killpg(child.pid, signal.SIGINT)  # as Ctrl-C: the whole process group
     rest = child.stderr.read()
     assert child.wait(timeout=60) == 130
     assert "the same command runs the rest" in rest
     kept = (out / "jumps.jsonl").read_text().splitlines()
-    assert 1 <= len(kept) < 6
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert 1 <= len(kept) < 12
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr
-    assert f"{6 - len(kept)} run now, {len(kept)} from the journal" in done.stdout
+    assert f"{12 - len(kept)} run now, {len(kept)} from the journal" in done.stdout
 
 
 @pytest.mark.parametrize("address, message", [
