@@ -21,7 +21,7 @@ import uuid
 import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Self
 
 import rclpy
 from action_msgs.msg import GoalStatus, GoalStatusArray
@@ -104,7 +104,42 @@ class CallResult:
         return jump_plan_to_plan(self.response.plan)
 
 
-class PlanJumpClient:
+class _OwnContextClient:
+    """A client node on an rclpy Context of its own, without signal handlers, spun by its
+    own executor; ``close()`` (or ``with``) destroys it and shuts the context down."""
+
+    def __init__(self, node_name: str, domain: int | None) -> None:
+        self.domain = domain_id() if domain is None else domain
+        self._context = Context()
+        rclpy.init(
+            context=self._context, domain_id=self.domain,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        self._node = rclpy.create_node(node_name, context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _destroy_entities(self) -> None:
+        """What a subclass made on the node that must go before it (an action client)."""
+
+    def close(self) -> None:
+        """Destroy the client node and shut its context down."""
+        try:
+            self._destroy_entities()
+            self._executor.shutdown(timeout_sec=1.0)
+            self._node.destroy_node()
+        finally:
+            if self._context.ok():
+                rclpy.shutdown(context=self._context)
+
+
+class PlanJumpClient(_OwnContextClient):
     """A /plan_jump client node on its own rclpy Context (no signal handlers).
 
     Safe to use from a worker thread (``terrain-jump demo`` runs the launcher
@@ -120,25 +155,11 @@ class PlanJumpClient:
     def __init__(
         self, *, node_name: str = "terrain_jump_client", domain: int | None = None
     ) -> None:
-        self.domain = domain_id() if domain is None else domain
-        self._context = Context()
-        rclpy.init(
-            context=self._context, domain_id=self.domain,
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-        self._node = rclpy.create_node(node_name, context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
+        super().__init__(node_name, domain)
         self._client = self._node.create_client(
             PlanJump, topics.PLAN_JUMP_SERVICE, qos_profile=plan_jump_qos()
         )
         self._lock = threading.Lock()
-
-    def __enter__(self) -> PlanJumpClient:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def wait_for_service(
         self,
@@ -225,15 +246,6 @@ class PlanJumpClient:
             elapsed = time.perf_counter() - start
             return CallResult(future.result(), elapsed)
 
-    def close(self) -> None:
-        """Destroy the client node and shut its context down."""
-        try:
-            self._executor.shutdown(timeout_sec=1.0)
-            self._node.destroy_node()
-        finally:
-            if self._context.ok():
-                rclpy.shutdown(context=self._context)
-
 
 # --- /execute_jump -------------------------------------------------------------------
 
@@ -292,7 +304,7 @@ _TERMINAL_STATUSES = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED,
                       GoalStatus.STATUS_ABORTED)
 
 
-class ExecuteJumpClient:
+class ExecuteJumpClient(_OwnContextClient):
     """An /execute_jump action client on its own rclpy Context (no signal handlers),
     listening to /rod_track so it can say how high the rig hopped.
 
@@ -308,15 +320,7 @@ class ExecuteJumpClient:
     def __init__(
         self, *, node_name: str = "terrain_jump_executor_client", domain: int | None = None
     ) -> None:
-        self.domain = domain_id() if domain is None else domain
-        self._context = Context()
-        rclpy.init(
-            context=self._context, domain_id=self.domain,
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-        self._node = rclpy.create_node(node_name, context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
+        super().__init__(node_name, domain)
         self._client = ActionClient(self._node, ExecuteJump, topics.EXECUTE_JUMP_ACTION)
         # The goals the server lists on its status topic (goal id bytes -> status), to
         # recover from a lost goal or result response (see execute()).
@@ -345,12 +349,6 @@ class ExecuteJumpClient:
     def _on_status(self, msg: Any) -> None:
         for status in msg.status_list:
             self._listed[bytes(status.goal_info.goal_id.uuid)] = int(status.status)
-
-    def __enter__(self) -> ExecuteJumpClient:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def wait_for_server(
         self, timeout_s: float, *, should_stop: Callable[[], bool] | None = None,
@@ -553,12 +551,5 @@ class ExecuteJumpClient:
         self._recovered = handle  # the client keeps only a weak reference
         return handle
 
-    def close(self) -> None:
-        """Destroy the client node and shut its context down."""
-        try:
-            self._client.destroy()
-            self._executor.shutdown(timeout_sec=1.0)
-            self._node.destroy_node()
-        finally:
-            if self._context.ok():
-                rclpy.shutdown(context=self._context)
+    def _destroy_entities(self) -> None:
+        self._client.destroy()
