@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 from terrain_jump.params import ModelParams
 from terrain_jump.planning import nlp
+from terrain_jump.planning.outcome import NO_HINTS, WarmHints
 from terrain_jump.planning.planner import PlanOutcome, plan_jump
 from terrain_jump.planning.solution_cache import Guess, SolutionCache
 
@@ -90,9 +91,7 @@ def plan_from_neighbour(
             params, target_m, nodes_per_phase=nodes_per_phase,
             guess=(s.primal, s.lam_x, s.lam_g),
             guess_id=neighbour.plan.id if neighbour.plan is not None else "",
-            time_limit_s=time_limit_s, target_offset_m=neighbour.target_offset_m,
-            landing_candidate=neighbour.landing_candidate,
-            limit_scale=neighbour.limit_scale, contact_scale=neighbour.contact_scale,
+            time_limit_s=time_limit_s, hints=neighbour.hints,
         )
         if outcome.success:
             return outcome
@@ -177,8 +176,7 @@ def sweep(
         solution = best.solution if best.success else None
         if solution is not None and cache is not None:
             cache.store(target, (solution.primal, solution.lam_x, solution.lam_g),
-                        solution.objective, best.target_offset_m, best.landing_candidate,
-                        limit_scale=best.limit_scale, contact_scale=best.contact_scale)
+                        solution.objective, best.hints)
         if progress is not None and compare_cold:
             verdict = "other family" if entry.other_family else "same family"
             progress(f"[cold] {params.terrain.name} {target * 1e3:6.1f} mm: "
@@ -188,15 +186,13 @@ def sweep(
 
 @dataclass
 class Step:
-    """A verified solution to continue from: its target, IPOPT point and NLP-target offset."""
+    """A verified solution to continue from: its target, IPOPT point, where it came from,
+    and the hints its planning learnt."""
 
     target_m: float
     guess: Guess
-    target_offset_m: float
     source: str
-    landing_candidate: int = -1  # the landing candidate its plan took (-1: unknown)
-    limit_scale: tuple[float, float] = (1.0, 1.0)  # its last solve's limit factors
-    contact_scale: tuple[float, ...] = ()  # its last solve's contact widenings
+    hints: WarmHints = NO_HINTS
 
 
 @dataclass
@@ -235,8 +231,7 @@ def grid_index(target_m: float, top_m: float | None = None) -> int:
 def _step_from(outcome: PlanOutcome, target_m: float, source: str) -> Step:
     s = outcome.solution
     assert s is not None
-    return Step(target_m, (s.primal, s.lam_x, s.lam_g), outcome.target_offset_m, source,
-                outcome.landing_candidate, outcome.limit_scale, outcome.contact_scale)
+    return Step(target_m, (s.primal, s.lam_x, s.lam_g), source, outcome.hints)
 
 
 def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> Step | None:
@@ -245,9 +240,8 @@ def _cached_step(cache: SolutionCache | None, target_m: float, terrain: str) -> 
     hit = cache.nearest(target_m)
     if hit is None or abs(hit.target_m - target_m) > 1e-7:
         return None
-    return Step(hit.target_m, hit.guess, hit.target_offset_m,
-                f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm", hit.landing_candidate,
-                hit.limit_scale, hit.contact_scale)
+    return Step(hit.target_m, hit.guess, f"cache:{terrain}:{hit.target_m * 1e3:.1f}mm",
+                hit.hints)
 
 
 def solve_step(
@@ -271,10 +265,7 @@ def solve_step(
             guess=None if start is None else start.guess,
             guess_id="" if start is None else start.source,
             time_limit_s=time_limit_s, max_iter=max_iter, verify=verify,
-            target_offset_m=0.0 if start is None else start.target_offset_m,
-            landing_candidate=-1 if start is None else start.landing_candidate,
-            limit_scale=(1.0, 1.0) if start is None else start.limit_scale,
-            contact_scale=() if start is None else start.contact_scale,
+            hints=None if start is None else start.hints,
         )
         spent = sum(f.iterations for f in failures)
         if outcome.success:
@@ -354,9 +345,9 @@ def plan_by_continuation(
                 return ChainResult(outcome, used, steps, None,
                                    f"no plan at the anchor {g * 1e3:.0f} mm")
             break  # continue to the target from the last grid point that planned
-        if cache is not None:  # a warm start for later requests (its offset: 0)
+        if cache is not None:  # a warm start for later requests (no hints: unverified)
             s = outcome.solution
-            cache.store(g, (s.primal, s.lam_x, s.lam_g), s.objective, 0.0)
+            cache.store(g, (s.primal, s.lam_x, s.lam_g), s.objective)
         inner, previous = previous, _step_from(outcome, g,
                                                f"continuation:{terrain}:{g * 1e3:.1f}mm")
     if used >= iteration_budget or out_of_time():

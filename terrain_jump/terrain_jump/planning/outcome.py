@@ -7,6 +7,7 @@ happened.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import TYPE_CHECKING
@@ -65,16 +66,10 @@ class PlanOutcome:
     solve_time_s: float = 0.0  # IPOPT time of all solves of this request
     iterations: int = 0
     corrections: int = 0
-    target_offset_m: float = 0.0  # NLP target minus the requested one (collocation error)
     timings: dict[str, float] = field(default_factory=dict)
-    # The landing candidate the plan took (planner.LANDING_CANDIDATES; -1: none), for a
-    # neighbouring request to try first.
-    landing_candidate: int = -1
-    # The (force, stroke) factors (<= 1) and per-phase contact widenings (>= 1) its last
-    # solve had (planner.Aim): a neighbour's solve starts from them, since its trajectory
-    # overshoots between nodes where this one did.
-    limit_scale: tuple[float, float] = (1.0, 1.0)
-    contact_scale: tuple[float, ...] = ()
+    # What this target's planning learnt for a neighbouring target's (kept with its
+    # solution in the solution cache).
+    hints: WarmHints = field(default_factory=lambda: WarmHints())
 
     @property
     def success(self) -> bool:
@@ -82,10 +77,10 @@ class PlanOutcome:
         return self.status is PlanStatus.PLANNED
 
 
-# A neighbour's factors are hints to the next solve (PlanOutcome.limit_scale and
-# contact_scale, kept in the solution cache): used only inside these ranges, otherwise
-# dropped, never refused. A limit factor in (0.5, 1] (a correction that tightened a limit
-# by half or more is no starting point), a contact widening in [1, 100].
+# A neighbour's factors are hints to the next solve (WarmHints, kept in the solution
+# cache): used only inside these ranges, otherwise dropped, never refused. A limit factor
+# in (0.5, 1] (a correction that tightened a limit by half or more is no starting point),
+# a contact widening in [1, 100].
 LIMIT_SCALE_LOW, LIMIT_SCALE_HIGH = 0.5, 1.0
 CONTACT_SCALE_LOW, CONTACT_SCALE_HIGH = 1.0, 100.0
 
@@ -98,3 +93,43 @@ def usable_limit_scale(factors: tuple[float, ...]) -> bool:
 def usable_contact_scale(factors: tuple[float, ...]) -> bool:
     """True for per-phase contact widenings, each in [1, 100] (none is fine)."""
     return all(CONTACT_SCALE_LOW <= f <= CONTACT_SCALE_HIGH for f in factors)
+
+
+@dataclass(frozen=True)
+class WarmHints:
+    """What a planned target tells a neighbouring target's planning, beside its IPOPT
+    point: each saves the neighbour a correcting re-solve or a landing screen, since
+    neighbouring trajectories err alike.
+
+    ``target_offset_m``: its NLP target minus the requested one (the collocation error);
+    ``landing_candidate``: the index into planner.LANDING_CANDIDATES its plan took (-1:
+    none); ``limit_scale``: its last solve's (force, stroke) factors (<= 1) tightening
+    the limits; ``contact_scale``: its last solve's per-phase contact widenings (>= 1).
+    """
+
+    target_offset_m: float = 0.0
+    landing_candidate: int = -1
+    limit_scale: tuple[float, float] = (1.0, 1.0)
+    contact_scale: tuple[float, ...] = ()
+
+    def usable(self) -> WarmHints:
+        """These hints with each value that is not usable replaced by its default (a
+        non-finite offset, a negative candidate, factors out of their ranges): hints
+        are never refused."""
+        try:
+            offset = float(self.target_offset_m)
+            candidate = int(self.landing_candidate)
+            limits = tuple(float(f) for f in self.limit_scale)
+            contacts = tuple(float(f) for f in self.contact_scale)
+        except (TypeError, ValueError):
+            return WarmHints()
+        return WarmHints(
+            offset if math.isfinite(offset) else 0.0,
+            candidate if candidate >= 0 else -1,
+            (limits[0], limits[1]) if usable_limit_scale(limits) else (1.0, 1.0),
+            contacts if usable_contact_scale(contacts) else (),
+        )
+
+
+#: No hints: a cold start's (and the default wherever hints are optional).
+NO_HINTS = WarmHints()

@@ -46,10 +46,10 @@ from terrain_jump.params import ModelParams
 from terrain_jump.plan import Plan
 from terrain_jump.planning import nlp
 from terrain_jump.planning.outcome import (
+    NO_HINTS,
     PlanOutcome,
     PlanStatus,
-    usable_contact_scale,
-    usable_limit_scale,
+    WarmHints,
 )
 from terrain_jump.planning.request import (
     DEFAULT_TIME_LIMIT_S,
@@ -146,10 +146,7 @@ class Neighbour:
 
     guess: Guess
     source: str = ""  # recorded as the plan's warm_start_from ("cache:rigid:50.0mm", a plan id)
-    target_offset_m: float = 0.0  # its NLP target minus its requested one (collocation error)
-    landing_candidate: int = -1  # the landing candidate its plan took (-1: unknown)
-    limit_scale: tuple[float, float] = (1.0, 1.0)  # its last solve's Aim.limit_scale
-    contact_scale: tuple[float, ...] = ()  # its last solve's Aim.contact_scale
+    hints: WarmHints = NO_HINTS  # what its planning learnt (usable values only)
 
 
 @dataclass(frozen=True)
@@ -166,9 +163,9 @@ class StartPoint:
 
     guess: Guess | None  # None: from zeros, the paper's cold start
     source: str = ""
-    target_offset_m: float = 0.0  # added to the NLP's target from the first solve on
-    limit_scale: tuple[float, float] = (1.0, 1.0)  # the first solve's limit factors
-    contact_scale: tuple[float, ...] = ()  # the first solve's contact widenings
+    # The neighbour's hints: its target offset is added to the NLP's target from the first
+    # solve on, its limit and contact factors are the first solve's.
+    hints: WarmHints = NO_HINTS
     dropped: bool = False  # a neighbour was offered but is of another formulation
 
     @property
@@ -186,8 +183,7 @@ def initial_guess(step: GuessInput) -> StartPoint:
         return StartPoint(None)
     if not step.problem.accepts(neighbour.guess):
         return StartPoint(None, dropped=True)
-    return StartPoint(neighbour.guess, neighbour.source, neighbour.target_offset_m,
-                      neighbour.limit_scale, neighbour.contact_scale)
+    return StartPoint(neighbour.guess, neighbour.source, neighbour.hints)
 
 
 # --- stage 2: solve ----------------------------------------------------------------------
@@ -771,13 +767,13 @@ class _Tally:
 
     def outcome(self, status: PlanStatus, message: str, solved: Solved,
                 verification: Verification | None, *, plan: Plan | None = None,
-                target_offset_m: float = 0.0) -> PlanOutcome:
+                hints: WarmHints | None = None) -> PlanOutcome:
         return PlanOutcome(
             status, message, plan=plan, solution=solved.solution,
             simulation=None if verification is None else verification.simulation,
             total_time_s=time.perf_counter() - self.start, solve_time_s=self.solve_time_s,
             iterations=self.iterations, corrections=self.corrections,
-            target_offset_m=target_offset_m, timings=self.timings,
+            timings=self.timings, hints=hints or NO_HINTS,
         )
 
 
@@ -792,27 +788,23 @@ def plan_jump(
     max_iter: int = 1000,
     verify: bool = True,
     reachable: tuple[float, float] | None = None,
-    target_offset_m: float = 0.0,
+    hints: WarmHints | None = None,
     should_stop: Callable[[], bool] | None = None,
-    landing_candidate: int = -1,
-    limit_scale: tuple[float, float] = (1.0, 1.0),
-    contact_scale: tuple[float, ...] = (),
 ) -> PlanOutcome:
     """Plan a jump whose rod rises ``target_apex_height_m`` at the CoM apex.
 
     ``guess`` (primal, lam_x, lam_g of a solution of the same NLP) warm-starts
-    IPOPT; otherwise the solve starts from zeros. ``target_offset_m`` is added
-    to the NLP's hop-height condition from the start (a neighbour's correction,
-    see :attr:`PlanOutcome.target_offset_m`), saving a correcting re-solve.
-    ``reachable`` = (lowest, highest) hop heights of this terrain: a target outside
-    is refused (OUT_OF_RANGE) before any solve. ``time_limit_s`` caps the wall-clock
-    time of IPOPT (all solves). ``should_stop`` is asked at every IPOPT iteration: True
-    ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting down).
-    ``landing_candidate`` (a neighbour's :attr:`PlanOutcome.landing_candidate`) is the
-    landing candidate screened first. ``limit_scale`` and ``contact_scale`` (a
-    neighbour's :attr:`PlanOutcome.limit_scale` and :attr:`PlanOutcome.contact_scale`)
-    start a warm solve with the neighbour's tightened limits and widened contact
-    margins (ignored from zeros, and when out of their ranges: hints). Raises
+    IPOPT; otherwise the solve starts from zeros. ``hints`` (the neighbour's
+    :attr:`PlanOutcome.hints`): with a guess, its target offset is added to the NLP's
+    hop-height condition from the start and its limit and contact factors start the
+    solve with the neighbour's tightened limits and widened contact margins (each saves
+    a correcting re-solve); its landing candidate is screened first, also from zeros.
+    Values out of their ranges are dropped (:meth:`WarmHints.usable`: hints are never
+    refused). ``reachable`` = (lowest, highest) hop heights of this terrain: a target
+    outside is refused (OUT_OF_RANGE) before any solve. ``time_limit_s`` caps the
+    wall-clock time of IPOPT (all solves). ``should_stop`` is asked at every IPOPT
+    iteration: True ends the solve at once (SOLVER_FAILED, "stopped"; a node shutting
+    down). Raises
     :class:`~terrain_jump.planning.request.RequestError` for a malformed argument.
     """
     start = time.perf_counter()
@@ -824,12 +816,11 @@ def plan_jump(
         return PlanOutcome(PlanStatus.OUT_OF_RANGE, refusal,
                            total_time_s=time.perf_counter() - start)
     problem = nlp.get_nlp(params, nodes_per_phase)
-    offered = None if guess is None else Neighbour(
-        guess, guess_id, target_offset_m, landing_candidate, *_hint_factors(limit_scale,
-                                                                            contact_scale))
+    offered_hints = (hints or NO_HINTS).usable()
+    offered = None if guess is None else Neighbour(guess, guess_id, offered_hints)
     begin = initial_guess(GuessInput(problem, offered))
-    aim = Aim(target_apex_height_m + begin.target_offset_m, begin.limit_scale,
-              begin.contact_scale)
+    aim = Aim(target_apex_height_m + begin.hints.target_offset_m, begin.hints.limit_scale,
+              begin.hints.contact_scale)
     inherited = aim.limit_scale != (1.0, 1.0) or bool(aim.contact_scale)
     tally = _Tally(start)
     what = f"{target_apex_height_m * 1e3:.1f} mm on {params.terrain.name}"
@@ -858,7 +849,7 @@ def plan_jump(
         tally.timings[f"verify_{tally.corrections}"] = verification.time_s
         if verification.passed:
             landing = plan_landing(LandingInput(params, solved.solution, verification.prefix,
-                                                landing_candidate))
+                                                offered_hints.landing_candidate))
             tally.timings[f"landing_{tally.corrections}"] = landing.time_taken_s
             if landing.passed:
                 break
@@ -894,27 +885,10 @@ def plan_jump(
     ))
     outcome = tally.outcome(PlanStatus.PLANNED, _planned(what, plan, tally, begin.warm), solved,
                             verification, plan=plan,
-                            target_offset_m=aim.nlp_target_m - target_apex_height_m)
-    outcome.landing_candidate = -1 if landing is None else landing.candidate
-    outcome.limit_scale, outcome.contact_scale = aim.limit_scale, aim.contact_scale
+                            hints=WarmHints(aim.nlp_target_m - target_apex_height_m,
+                                            -1 if landing is None else landing.candidate,
+                                            aim.limit_scale, aim.contact_scale))
     return outcome
-
-
-def _hint_factors(limit_scale: tuple[float, float], contact_scale: tuple[float, ...]
-                  ) -> tuple[tuple[float, float], tuple[float, ...]]:
-    """A neighbour's limit factors and contact widenings, or the defaults for any that
-    are not usable (outcome.usable_limit_scale, usable_contact_scale: they are hints,
-    never refused)."""
-    try:
-        limits = tuple(float(f) for f in limit_scale)
-        contacts = tuple(float(f) for f in contact_scale)
-    except (TypeError, ValueError):
-        return (1.0, 1.0), ()
-    if not usable_limit_scale(limits):
-        limits = (1.0, 1.0)
-    if not usable_contact_scale(contacts):
-        contacts = ()
-    return (limits[0], limits[1]), contacts
 
 
 def _missed(params: ModelParams, what: str, verification: Verification, corrections: int) -> str:

@@ -332,11 +332,7 @@ class PlanningService:
                     outcome = plan_jump(
                         params, target, nodes_per_phase=self.default_nodes,
                         guess=None if hit is None else hit.guess,
-                        target_offset_m=0.0 if hit is None else hit.target_offset_m,
-                        should_stop=should_stop,
-                        landing_candidate=-1 if hit is None else hit.landing_candidate,
-                        limit_scale=(1.0, 1.0) if hit is None else hit.limit_scale,
-                        contact_scale=() if hit is None else hit.contact_scale,
+                        hints=None if hit is None else hit.hints, should_stop=should_stop,
                     )
                 _store(cache, target, outcome)
                 if outcome.success and outcome.plan is not None:
@@ -356,8 +352,7 @@ def _cached_neighbour(
     if hit is None:
         return None
     return Neighbour(hit.guess, f"cache:{job.terrain}:{hit.target_m * 1e3:.1f}mm",
-                     hit.target_offset_m, hit.landing_candidate, hit.limit_scale,
-                     hit.contact_scale), hit.target_m
+                     hit.hints), hit.target_m
 
 
 def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None, *,
@@ -368,11 +363,7 @@ def _run(params: ModelParams, job: ResolvedRequest, neighbour: Neighbour | None,
         guess=None if neighbour is None else neighbour.guess,
         guess_id="" if neighbour is None else neighbour.source,
         time_limit_s=job.time_limit_s, max_iter=max_iter,
-        target_offset_m=0.0 if neighbour is None else neighbour.target_offset_m,
-        should_stop=should_stop,
-        landing_candidate=-1 if neighbour is None else neighbour.landing_candidate,
-        limit_scale=(1.0, 1.0) if neighbour is None else neighbour.limit_scale,
-        contact_scale=() if neighbour is None else neighbour.contact_scale,
+        hints=None if neighbour is None else neighbour.hints, should_stop=should_stop,
     )
 
 
@@ -399,6 +390,4 @@ def _store(cache: SolutionCache, target_m: float, outcome: PlanOutcome) -> None:
     """Keep a planned outcome's solution (and the hints it learnt) for warm starts."""
     if outcome.success and outcome.solution is not None:
         s = outcome.solution
-        cache.store(target_m, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.target_offset_m,
-                    outcome.landing_candidate, limit_scale=outcome.limit_scale,
-                    contact_scale=outcome.contact_scale)
+        cache.store(target_m, (s.primal, s.lam_x, s.lam_g), s.objective, outcome.hints)

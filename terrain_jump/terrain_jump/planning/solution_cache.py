@@ -37,7 +37,12 @@ import numpy as np
 
 from terrain_jump.files import atomic_write
 from terrain_jump.params import ModelParams
-from terrain_jump.planning.outcome import usable_contact_scale, usable_limit_scale
+from terrain_jump.planning.outcome import (
+    NO_HINTS,
+    WarmHints,
+    usable_contact_scale,
+    usable_limit_scale,
+)
 
 _TARGET_FILE = re.compile(r"^target_(\d+\.\d{5})\.npz$")
 # The NLP's structure string ends in -v<variables>-g<constraints> (JumpNLP.structure).
@@ -55,20 +60,13 @@ Guess = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 class CachedSolution:
-    """A stored solution: its target, the IPOPT point, the NLP target offset, the
-    landing candidate its plan took (-1: not recorded) and its last solve's limit and
-    contact factors (planner.Aim; the defaults when not recorded)."""
+    """A stored solution: its target, the IPOPT point, and the hints its planning learnt
+    (each the default when not recorded or not usable)."""
 
-    def __init__(self, target_m: float, guess: Guess, target_offset_m: float,
-                 landing_candidate: int = -1,
-                 limit_scale: tuple[float, float] = (1.0, 1.0),
-                 contact_scale: tuple[float, ...] = ()):
+    def __init__(self, target_m: float, guess: Guess, hints: WarmHints = NO_HINTS):
         self.target_m = target_m
         self.guess = guess
-        self.target_offset_m = target_offset_m
-        self.landing_candidate = landing_candidate
-        self.limit_scale = limit_scale
-        self.contact_scale = contact_scale
+        self.hints = hints
 
 
 def _factors(data: object, name: str, usable: Callable[[tuple[float, ...]], bool]
@@ -192,8 +190,8 @@ class SolutionCache:
                     offset = float(data["target_offset"]) if "target_offset" in data else 0.0
                     limits = _factors(data, "limit_scale", usable_limit_scale) or (1.0, 1.0)
                     contacts = _factors(data, "contact_scale", usable_contact_scale) or ()
-                    entry = CachedSolution(math.nan, guess, offset, _landing_candidate(data),
-                                           (limits[0], limits[1]), contacts)
+                    entry = CachedSolution(math.nan, guess, WarmHints(
+                        offset, _landing_candidate(data), (limits[0], limits[1]), contacts))
                     return guess, float(data["objective"]), entry
         except FileNotFoundError:
             return None  # removed by another process since the index was read
@@ -237,20 +235,17 @@ class SolutionCache:
         return self.directory / f"target_{target_m:.5f}.npz"
 
     def store(
-        self, target_m: float, guess: Guess, objective: float, target_offset_m: float = 0.0,
-        landing_candidate: int = -1, *,
-        limit_scale: tuple[float, float] = (1.0, 1.0), contact_scale: tuple[float, ...] = (),
+        self, target_m: float, guess: Guess, objective: float, hints: WarmHints = NO_HINTS,
     ) -> None:
         """Keep a solution (replacing one for the same target only if it is better), with
-        the hints its plan learnt for neighbours: the landing candidate it took (-1:
-        none) and its last solve's limit and contact factors."""
+        the hints its planning learnt for neighbours."""
         primal, lam_x, lam_g = guess
         key = round(target_m, 5)
         with self._lock:
             existing = self._path(key)
             if not (self._sizes is None or (len(primal), len(lam_g)) == self._sizes) or not (
                     all(np.all(np.isfinite(v)) for v in guess) and math.isfinite(objective)
-                    and objective >= 0.0 and math.isfinite(target_offset_m)):
+                    and objective >= 0.0 and math.isfinite(hints.target_offset_m)):
                 return  # never store what the next read would refuse
             if existing.exists():
                 old = self._load_entry(existing)
@@ -260,10 +255,10 @@ class SolutionCache:
             def write(fh: object) -> None:
                 np.savez(fh, primal=primal, lam_x=lam_x, lam_g=lam_g,  # type: ignore[arg-type]
                          objective=np.array(objective),
-                         target_offset=np.array(target_offset_m),
-                         landing_candidate=np.array(int(landing_candidate)),
-                         limit_scale=np.array(limit_scale, dtype=float),
-                         contact_scale=np.array(contact_scale, dtype=float))
+                         target_offset=np.array(hints.target_offset_m),
+                         landing_candidate=np.array(int(hints.landing_candidate)),
+                         limit_scale=np.array(hints.limit_scale, dtype=float),
+                         contact_scale=np.array(hints.contact_scale, dtype=float))
 
             if not self._write(existing, write):
                 return

@@ -18,7 +18,7 @@ import pytest
 
 from terrain_jump.params import load_model_params
 from terrain_jump.planning import nlp
-from terrain_jump.planning.outcome import PlanStatus
+from terrain_jump.planning.outcome import NO_HINTS, PlanStatus, WarmHints
 from terrain_jump.planning.planner import (
     LIMIT_BACKOFF,
     MAX_CORRECTIONS,
@@ -79,23 +79,25 @@ def guess_of(solution):
 def test_without_a_neighbour_the_solve_starts_from_zeros(problem):
     start = initial_guess(GuessInput(problem))
     assert not start.warm and start.guess is None and start.source == ""
-    assert start.target_offset_m == 0.0 and not start.dropped
+    assert start.hints == NO_HINTS and not start.dropped
 
 
 def test_a_neighbour_of_the_same_nlp_is_kept_with_its_offset(problem, on_target):
-    neighbour = Neighbour(guess_of(on_target.solution), "cache:rigid:50.0mm", -0.0013)
+    neighbour = Neighbour(guess_of(on_target.solution), "cache:rigid:50.0mm",
+                          WarmHints(target_offset_m=-0.0013))
     start = initial_guess(GuessInput(problem, neighbour))
     assert start.warm and start.guess is neighbour.guess
-    assert start.source == "cache:rigid:50.0mm" and start.target_offset_m == -0.0013
+    assert start.source == "cache:rigid:50.0mm" and start.hints.target_offset_m == -0.0013
 
 
 def test_a_neighbour_of_another_node_count_is_dropped(rigid, problem):
     other = solve_nlp(SolveInput(nlp.get_nlp(rigid, 11), Aim(TARGET_M))).solution
     assert len(other.primal) != problem.n_vars
-    start = initial_guess(GuessInput(problem, Neighbour(guess_of(other), "plan-11", -0.002)))
+    start = initial_guess(GuessInput(problem, Neighbour(guess_of(other), "plan-11",
+                                                        WarmHints(target_offset_m=-0.002))))
     assert start.dropped and not start.warm and start.guess is None
     # its offset belongs to its own collocation error: dropped with it
-    assert start.source == "" and start.target_offset_m == 0.0
+    assert start.source == "" and start.hints == NO_HINTS
 
 
 # --- solve ---------------------------------------------------------------------------
@@ -300,7 +302,7 @@ def test_the_landing_screens_a_neighbours_candidate_first(rigid):
 
     outcome = plan_jump(rigid, 0.03)
     assert outcome.success, outcome.message
-    chosen = outcome.landing_candidate
+    chosen = outcome.hints.landing_candidate
     assert 0 < chosen < len(LANDING_CANDIDATES)
     plain = plan_landing(LandingInput(rigid, outcome.solution))
     first = plan_landing(LandingInput(rigid, outcome.solution, first_candidate=chosen))
@@ -313,8 +315,8 @@ def test_the_landing_screens_a_neighbours_candidate_first(rigid):
     # and a request warm from this plan's solution hands the candidate on
     s = outcome.solution
     again = plan_jump(rigid, 0.031, guess=(s.primal, s.lam_x, s.lam_g),
-                      target_offset_m=outcome.target_offset_m, landing_candidate=chosen)
-    assert again.success and again.landing_candidate == chosen
+                      hints=outcome.hints)
+    assert again.success and again.hints.landing_candidate == chosen
 
 
 def _full_screen_choice(params, solution, candidates):
@@ -369,7 +371,7 @@ def test_a_landing_screen_stopped_at_its_first_bounce_chooses_as_a_full_screen(
     assert outcome.success, outcome.message
     table = pl.LANDING_CANDIDATES
     if bouncing_only:  # the candidates before the one chosen, which all bounce
-        table = table[: outcome.landing_candidate]
+        table = table[: outcome.hints.landing_candidate]
         monkeypatch.setattr(pl, "LANDING_CANDIDATES", table)
     landing = pl.plan_landing(pl.LandingInput(rigid, outcome.solution))
     index, landings = _full_screen_choice(rigid, outcome.solution, table)
@@ -385,16 +387,15 @@ def test_a_warm_request_starts_from_the_neighbours_limit_factors(rigid):
     hints: ignored."""
     base = plan_jump(rigid, 0.085)
     assert base.success, base.message
-    assert base.limit_scale[0] < 1.0 and base.corrections >= 1
+    assert base.hints.limit_scale[0] < 1.0 and base.corrections >= 1
     s = base.solution
-    warm = dict(guess=(s.primal, s.lam_x, s.lam_g), target_offset_m=base.target_offset_m,
-                landing_candidate=base.landing_candidate)
-    with_factors = plan_jump(rigid, 0.09, **warm, limit_scale=base.limit_scale,
-                             contact_scale=base.contact_scale)
-    without = plan_jump(rigid, 0.09, **warm)
+    guess = (s.primal, s.lam_x, s.lam_g)
+    with_factors = plan_jump(rigid, 0.09, guess=guess, hints=base.hints)
+    without = plan_jump(rigid, 0.09, guess=guess, hints=dataclasses.replace(
+        base.hints, limit_scale=(1.0, 1.0), contact_scale=()))
     assert with_factors.success and without.success
     assert with_factors.corrections < without.corrections
-    assert with_factors.limit_scale[0] <= base.limit_scale[0]
-    nonsense = plan_jump(rigid, 0.09, **warm, limit_scale=(float("nan"), 7.0),
-                         contact_scale=(-1.0,))
+    assert with_factors.hints.limit_scale[0] <= base.hints.limit_scale[0]
+    nonsense = plan_jump(rigid, 0.09, guess=guess, hints=dataclasses.replace(
+        base.hints, limit_scale=(float("nan"), 7.0), contact_scale=(-1.0,)))
     assert nonsense.success and nonsense.corrections == without.corrections

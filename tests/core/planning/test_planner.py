@@ -197,7 +197,7 @@ def test_acceleration_feedforward_is_modelled_as_the_simulator_executes_it(param
     assert outcome.success and without.success, outcome.message
     sim = simulate(with_aff, outcome.plan.command())
     assert abs(sim.hop_height_m - 0.07) <= 0.01 * 0.07
-    assert abs(outcome.target_offset_m - without.target_offset_m) < 1e-4
+    assert abs(outcome.hints.target_offset_m - without.hints.target_offset_m) < 1e-4
 
 
 def test_unknown_scaling_is_refused(params):

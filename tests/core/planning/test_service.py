@@ -12,7 +12,7 @@ import pytest
 from terrain_jump.errors import ParameterError
 from terrain_jump.params import load_model_params
 from terrain_jump.planning import continuation
-from terrain_jump.planning.outcome import PlanStatus
+from terrain_jump.planning.outcome import PlanStatus, WarmHints
 from terrain_jump.planning.request import PlanRequest
 from terrain_jump.planning.service import DIRECT_MAX_ITER, PlanningService
 from terrain_jump.planning.solution_cache import SolutionCache
@@ -126,10 +126,10 @@ def test_solution_cache_round_trip_nearest_and_corruption(tmp_path):
     cache = SolutionCache(tmp_path, params, 31)
     assert cache.nearest(0.05) is None
     guess = (np.arange(3.0), np.zeros(3), np.ones(2))
-    cache.store(0.05, guess, objective=1.0, target_offset_m=-0.001)
+    cache.store(0.05, guess, objective=1.0, hints=WarmHints(target_offset_m=-0.001))
     cache.store(0.08, (np.arange(3.0) * 2, np.zeros(3), np.ones(2)), objective=2.0)
     hit = cache.nearest(0.06)
-    assert hit.target_m == 0.05 and hit.target_offset_m == -0.001
+    assert hit.target_m == 0.05 and hit.hints.target_offset_m == -0.001
     np.testing.assert_array_equal(hit.guess[0], guess[0])
     assert cache.nearest(0.075).target_m == 0.08
     # A worse solution for the same target does not replace a better one.

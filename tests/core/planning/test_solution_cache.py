@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from terrain_jump.params import load_model_params
+from terrain_jump.planning.outcome import WarmHints
 from terrain_jump.planning.solution_cache import CacheWarning, SolutionCache
 
 # Sizes of a made-up NLP (the cache reads them from the structure string).
@@ -38,9 +39,9 @@ def _aside(cache: SolutionCache, name: str) -> list[Path]:
 
 def test_a_good_entry_round_trips(tmp_path: Path, params) -> None:
     cache = _cache(tmp_path, params)
-    cache.store(0.05, _guess(0.25), 1.5, 0.001)
+    cache.store(0.05, _guess(0.25), 1.5, WarmHints(0.001))
     hit = _cache(tmp_path, params).nearest(0.051)  # a fresh instance reads the disk
-    assert hit is not None and hit.target_m == 0.05 and hit.target_offset_m == 0.001
+    assert hit is not None and hit.target_m == 0.05 and hit.hints.target_offset_m == 0.001
     assert np.all(hit.guess[0] == 0.25) and hit.guess[2].shape == (N_CONS,)
 
 
@@ -191,9 +192,9 @@ def test_the_landing_candidate_is_kept_and_a_bad_or_missing_one_is_only_a_hint(
     import warnings
 
     cache = _cache(tmp_path, params)
-    cache.store(0.05, _guess(), 1.0, 0.001, landing_candidate=3)
+    cache.store(0.05, _guess(), 1.0, WarmHints(0.001, landing_candidate=3))
     hit = _cache(tmp_path, params).nearest(0.05)
-    assert hit is not None and hit.landing_candidate == 3
+    assert hit is not None and hit.hints.landing_candidate == 3
     # an entry written before the candidate was stored, and one with a nonsense value:
     # the solution is still offered, without a candidate (-1), and nothing is moved aside
     path = cache.directory / "target_0.06000.npz"
@@ -204,7 +205,7 @@ def test_the_landing_candidate_is_kept_and_a_bad_or_missing_one_is_only_a_hint(
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             hit = _cache(tmp_path, params).nearest(0.06)
-        assert hit is not None and hit.target_m == 0.06 and hit.landing_candidate == -1
+        assert hit is not None and hit.target_m == 0.06 and hit.hints.landing_candidate == -1
         assert not _aside(cache, path.name)
 
 
@@ -213,11 +214,9 @@ def test_the_limit_and_contact_factors_are_kept_and_bad_ones_are_only_hints(
     import warnings
 
     cache = _cache(tmp_path, params)
-    cache.store(0.05, _guess(), 1.0, 0.001, 2, limit_scale=(0.98, 0.95),
-                contact_scale=(2.0, 1.0, 4.0))
+    cache.store(0.05, _guess(), 1.0, WarmHints(0.001, 2, (0.98, 0.95), (2.0, 1.0, 4.0)))
     hit = _cache(tmp_path, params).nearest(0.05)
-    assert hit is not None and hit.landing_candidate == 2
-    assert hit.limit_scale == (0.98, 0.95) and hit.contact_scale == (2.0, 1.0, 4.0)
+    assert hit is not None and hit.hints == WarmHints(0.001, 2, (0.98, 0.95), (2.0, 1.0, 4.0))
     # older entries (no factors) and nonsense factors: the solution is still offered, with
     # the defaults, and nothing is moved aside
     path = cache.directory / "target_0.06000.npz"
@@ -236,5 +235,5 @@ def test_the_limit_and_contact_factors_are_kept_and_bad_ones_are_only_hints(
             warnings.simplefilter("error")
             hit = _cache(tmp_path, params).nearest(0.06)
         assert hit is not None and hit.target_m == 0.06, extra
-        assert hit.limit_scale == (1.0, 1.0) and hit.contact_scale == (), extra
+        assert hit.hints.limit_scale == (1.0, 1.0) and hit.hints.contact_scale == (), extra
         assert not _aside(cache, path.name)
