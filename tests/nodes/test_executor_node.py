@@ -86,10 +86,20 @@ def plans() -> dict[str, Plan]:
     return out
 
 
+# The node, the sim rig's servo thread, the test's 4-thread rclpy executor and the client
+# share this one process's GIL: a plugin call waits for it behind rclpy's busy spin loop
+# for up to ~0.7 s (py-spy: the servo thread held the rig's lock, waiting for the GIL,
+# with 1-7 ms of CPU in 0.3-0.7 s), which a node in a process of its own does not see. The
+# watchdog (0.5 s in params/executor_node.yaml) then fires on a healthy plugin; these
+# tests are not about it (the stalled plugin's test sets its own).
+IN_PROCESS_WATCHDOG_S = 5.0
+
+
 class Rig:
     """An executor node on its own Context, spun in a thread, and a client."""
 
     def __init__(self, ctx: Any, spin: Any, plugin: str, **params: Any) -> None:
+        params.setdefault("watchdog_timeout_s", IN_PROCESS_WATCHDOG_S)
         overrides = [Parameter("plugin", value=plugin)]
         overrides += [Parameter(k.replace("__", "."), value=v) for k, v in params.items()]
         self.node = executor_node.ExecutorNode(

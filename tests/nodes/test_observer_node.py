@@ -56,12 +56,21 @@ def plan() -> Plan:
     return outcome.plan
 
 
+# The executor node, the sim rig's servo thread, the observer, the test's rclpy executor
+# and the client share this process's GIL: a plugin call can wait for it for up to ~0.7 s
+# behind rclpy's busy spin loop, and the watchdog's 0.5 s (params/executor_node.yaml)
+# would stop a healthy jump. The executor's watchdog is not what these tests are about.
+IN_PROCESS_WATCHDOG_S = 5.0
+
+
 class Bench:
     """Executor + observer on one Context, a latched /jump_plan publisher, a client."""
 
     def __init__(self, ctx: Any, spin: Any, bag_dir: Path) -> None:
         self.executor_node = executor_node.ExecutorNode(
             context=ctx, argv=[], parameter_overrides=[
+                # one process for node, rig, observer and client: see IN_PROCESS_WATCHDOG_S
+                Parameter("watchdog_timeout_s", value=IN_PROCESS_WATCHDOG_S),
                 Parameter("sim.realtime", value=False),
                 Parameter("sim.camera_noise_px", value=0.5),
                 Parameter("sim.camera_pretrigger_s", value=0.1)])
