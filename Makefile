@@ -45,9 +45,9 @@ typecheck:
 	@echo "[test] mypy terrain_jump/terrain_jump"
 	@$(VENV)/bin/mypy
 
-# tools/run_pytest.sh: the ROS-free tests with ROS imports blocked (in parallel, then
-# those paced on the wall clock alone), then the ROS tests in the workspace's
-# environment. No test collected at all fails.
+# tools/run_pytest.sh: the ROS-free tests with ROS imports blocked, then the ROS tests
+# in the workspace's environment (each: in parallel, then those paced on the wall clock
+# alone). No test collected at all fails.
 pytest:
 	@bash tools/run_pytest.sh $(PYTEST_ARGS)
 

@@ -1,9 +1,12 @@
 """Shared set-up of the system tests.
 
 - DDS traffic stays on this machine and on a domain of this run:
-  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID = 1 + pid % 100
-  are put in os.environ here, so nodes the tests start inherit them
-  (TERRAIN_JUMP_TEST_DOMAIN_ID overrides the id).
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID are put in os.environ
+  here, so nodes the tests start inherit them. The run's first domain is
+  1 + pid % 100 (TERRAIN_JUMP_TEST_DOMAIN_ID overrides it; the xdist workers inherit
+  it from the controller); each process of the run (the controller, or xdist worker
+  gwN) has a block of suite_support.DOMAIN_BLOCK domains of its own from there:
+  ROS_DOMAIN_ID is the block's first, suite_support.spare_domain(k) the others.
 - Run without the ROS workspace's environment (``.venv/bin/pytest`` with
   nothing sourced), pytest re-executes itself once with it
   (terrain_jump.suite.workspace.ensure_ros_environment), when the workspace is built.
@@ -29,7 +32,12 @@ from typing import Any
 
 import pytest
 
-DOMAIN_ID = int(os.environ.get("TERRAIN_JUMP_TEST_DOMAIN_ID") or 1 + os.getpid() % 100)
+from suite_support import domain_of_worker
+
+#: The run's first domain, which its xdist workers inherit (set here in the controller).
+_BASE = int(os.environ.get("TERRAIN_JUMP_TEST_DOMAIN_ID") or 1 + os.getpid() % 100)
+os.environ["TERRAIN_JUMP_TEST_DOMAIN_ID"] = str(_BASE)
+DOMAIN_ID = domain_of_worker(_BASE, os.environ.get("PYTEST_XDIST_WORKER", ""))
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 

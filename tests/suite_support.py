@@ -24,6 +24,33 @@ SHORT_LEASE_ENV = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(
     Path(__file__).resolve().parent / "system" / "helpers" / "fastdds_short_lease.xml")}
 
 
+#: Domains of one process of a test run (the controller, or one xdist worker): its
+#: ROS_DOMAIN_ID and the spare ones after it (spare_domain), which no other process of
+#: the run uses. Tests that need a domain apart from the run's (a suite that may still
+#: linger, a domain with nothing on it) take a spare one each.
+DOMAIN_BLOCK = 10
+#: The highest ROS_DOMAIN_ID (Fast DDS's ports); ids wrap round to 1 past it.
+MAX_DOMAIN = 232
+
+
+def _wrap(domain: int) -> int:
+    return 1 + (domain - 1) % MAX_DOMAIN
+
+
+def domain_of_worker(base: int, worker: str) -> int:
+    """The ROS_DOMAIN_ID of a process of the run whose first domain is ``base``: the
+    controller's (worker "") is ``base``, xdist worker gwN's the start of block N."""
+    index = int(worker[2:]) if worker.startswith("gw") and worker[2:].isdigit() else 0
+    return _wrap(base + DOMAIN_BLOCK * index)
+
+
+def spare_domain(k: int) -> int:
+    """Spare domain ``k`` (1 .. DOMAIN_BLOCK - 1) of this process of the run."""
+    if not 1 <= k < DOMAIN_BLOCK:
+        raise ValueError(f"spare domain {k}: there are {DOMAIN_BLOCK - 1}")
+    return _wrap(int(os.environ["ROS_DOMAIN_ID"]) + k)
+
+
 def bare_env(domain: int | str | None = None) -> dict[str, str]:
     """A fresh shell's environment: nothing ROS sourced, localhost DDS discovery, and
     this run's domain (tests/conftest.py sets ROS_DOMAIN_ID) unless one is given."""

@@ -5,12 +5,14 @@
 #      a. its tests not marked `timing`, in parallel (pytest-xdist, one worker per
 #         core, a test module's tests on one worker: its module fixtures are made once);
 #      b. its `timing` tests (paced on the wall clock: tests/core/conftest.py), alone;
-#   2. the ROS selection (-m ros) in the workspace's environment (tools/ws_env.sh),
-#      one test at a time (DDS discovery and real-time jumps).
+#   2. the ROS selection (-m ros) in the workspace's environment (tools/ws_env.sh):
+#      a. its tests not marked `timing`, in parallel as 1a (each worker on DDS domains
+#         of its own: tests/conftest.py);
+#      b. its `timing` tests (real-time jumps, the executor's watchdog), alone.
 # Extra arguments go to every run (e.g. -k comms; a -m EXPR is and-ed with each). A run
 # that selects nothing is fine as long as another ran something; pytest collecting
-# nothing in all of them fails. PYTEST_WORKERS: run 1a's worker count (default auto: one
-# per core; 0: no parallel run, as for --pdb).
+# nothing in all of them fails. PYTEST_WORKERS: runs 1a's and 2a's worker count (default
+# auto: one per core; 0: no parallel run, as for --pdb).
 set -uo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
@@ -46,16 +48,24 @@ echo "[test] pytest, ROS-free selection paced on the wall clock (-m 'not ros and
 no_ros "$PY" -m pytest -m "$(mark 'not ros and timing')" "${args[@]}"
 timing=$?
 
-echo "[test] pytest, ROS selection (-m ros, workspace environment)"
+# pytest in the workspace's environment (a subshell: this script's stays as it is).
 # shellcheck disable=SC1091
-source tools/ws_env.sh && python -m pytest -m "$(mark ros)" "${args[@]}"
+with_ros() { (source tools/ws_env.sh && exec "$@"); }
+echo "[test] pytest, ROS selection (-m 'ros and not timing', workspace environment," \
+  "${parallel[*]:-not in parallel})"
+with_ros python -m pytest -m "$(mark 'ros and not timing')" "${parallel[@]}" "${args[@]}"
 ros=$?
 
+echo "[test] pytest, ROS selection paced on the wall clock (-m 'ros and timing'," \
+  "workspace environment, alone)"
+with_ros python -m pytest -m "$(mark 'ros and timing')" "${args[@]}"
+ros_timing=$?
+
 # 5 = no test collected: acceptable for some runs of a selection, not for all.
-if [ "$core" -eq 5 ] && [ "$timing" -eq 5 ] && [ "$ros" -eq 5 ]; then
+if [ "$core" -eq 5 ] && [ "$timing" -eq 5 ] && [ "$ros" -eq 5 ] && [ "$ros_timing" -eq 5 ]; then
   echo "[test] no test selected" >&2; exit 5
 fi
-for code in "$core" "$timing" "$ros"; do
+for code in "$core" "$timing" "$ros" "$ros_timing"; do
   if [ "$code" -ne 0 ] && [ "$code" -ne 5 ]; then exit "$code"; fi
 done
 exit 0

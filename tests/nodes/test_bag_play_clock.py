@@ -35,7 +35,9 @@ from terrain_jump import topics  # noqa: E402
 from terrain_jump.bags.reader import bag_info  # noqa: E402
 from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
-pytestmark = pytest.mark.ros
+#: timing: a bag played at a rate, /clock checked against the delivery;
+#: tools/run_pytest.sh runs these alone.
+pytestmark = [pytest.mark.ros, pytest.mark.timing]
 
 N_BATCHES = 50  # camera batches at 20 ms of bag time: a bag of about 1 s
 OFFSET_S = 0.3

@@ -39,7 +39,9 @@ from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
 executor_node = pytest.importorskip("executor_node.executor_node")
 
-pytestmark = pytest.mark.ros
+#: timing: jumps on the sim rig under the executor's 0.5 s watchdog;
+#: tools/run_pytest.sh runs these alone.
+pytestmark = [pytest.mark.ros, pytest.mark.timing]
 
 #: Generous: DDS discovery and a real-time jump on a loaded 2-core machine.
 WAIT_S = 60.0

@@ -41,7 +41,9 @@ from terrain_jump.ros.qos import qos_profile  # noqa: E402
 executor_node = pytest.importorskip("executor_node.executor_node")
 observer_node = pytest.importorskip("observer_node.observer_node")
 
-pytestmark = pytest.mark.ros
+#: timing: jumps on the sim rig under the executor's 0.5 s watchdog, streams paced on the
+#: wall clock; tools/run_pytest.sh runs these alone.
+pytestmark = [pytest.mark.ros, pytest.mark.timing]
 
 WAIT_S = 60.0
 #: The rod's apex against the plan's prediction on a matched rig (a fit over 1000 Hz

@@ -29,6 +29,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation  # noqa: E4
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from suite_support import spare_domain  # noqa: E402
 from terrain_jump.execution import Executor  # noqa: E402
 from terrain_jump.execution.outcome import ExecutionStatus, Feedback  # noqa: E402
 from terrain_jump.hardware.component import HardwareComponent  # noqa: E402
@@ -40,7 +41,9 @@ from terrain_jump.plan import Plan  # noqa: E402
 from terrain_jump.planning import PlanStatus, plan_jump  # noqa: E402
 from terrain_jump.ros.ros2_control_bridge import trajectory_message  # noqa: E402
 
-pytestmark = pytest.mark.ros
+#: timing: trajectories streamed to the controller in real time, connect timeouts;
+#: tools/run_pytest.sh runs these alone.
+pytestmark = [pytest.mark.ros, pytest.mark.timing]
 
 SIM = ("-m", "terrain_jump.ros.sim_controller")  # the controller's command line
 # Configure waits for DDS discovery (seconds on a loaded machine): the component's
@@ -251,7 +254,7 @@ def test_a_controller_that_is_not_there_fails_configure(rigid: ModelParams,
 def test_the_bridge_talks_on_its_own_domain(rigid: ModelParams, ros_domain_id: int,
                                             controller: Any) -> None:
     controller()  # on the run's domain (the environment's)
-    elsewhere = ros_domain_id + 101  # no node of this run there
+    elsewhere = spare_domain(7)  # no node of this run there
     c, message = component(rigid, ros_domain_id=elsewhere, connect_timeout_s=1.0)
     assert c.state is LifecycleState.UNCONFIGURED
     assert f"(ROS_DOMAIN_ID {elsewhere})" in message, message

@@ -10,7 +10,6 @@ re-runs nothing; with one bag removed, it re-runs that jump only.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -20,7 +19,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("terrain_msgs.action")
 
-from suite_support import TERRAIN_JUMP, bare_env  # noqa: E402
+from suite_support import TERRAIN_JUMP, bare_env, spare_domain  # noqa: E402
 from terrain_jump.bags.reader import bag_info  # noqa: E402
 
 TIMEOUT_S = 900  # a hang guard: two suite start-ups and two paced jumps
@@ -31,7 +30,7 @@ TOLERANCE_M = 3e-3
 
 
 def own_domain() -> int:
-    return (int(os.environ["ROS_DOMAIN_ID"]) + 40) % 100 + 1
+    return spare_domain(4)
 
 
 def campaign(out: Path) -> subprocess.CompletedProcess[str]:
@@ -42,6 +41,7 @@ def campaign(out: Path) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.slow
+@pytest.mark.timing  # real-time jumps on the sim rig: run alone
 def test_a_ros_campaign_records_a_bag_per_jump_and_resumes(tmp_path: Path) -> None:
     out = tmp_path / "campaign"
     first = campaign(out)

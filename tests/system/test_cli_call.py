@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("terrain_msgs.srv")
 
-from suite_support import TEST_DISCOVERY_WAIT_S, bare_env  # noqa: E402
+from suite_support import TEST_DISCOVERY_WAIT_S, bare_env, spare_domain  # noqa: E402
 from terrain_jump.plan import load_plan  # noqa: E402
 
 TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
@@ -30,8 +30,9 @@ pytestmark = [pytest.mark.ros]
 
 
 def other_domain(k: int) -> int:
-    """Another domain of this run, for a suite (or none) apart from the fixture's."""
-    return (DOMAIN - 1 + 37 * k) % 100 + 1
+    """Another domain of this run (k = 1, 2), for a suite (or none) apart from the
+    fixture's."""
+    return spare_domain(4 + k)
 
 
 def cli(*args: str, domain: int = DOMAIN, timeout: float = 120.0) -> subprocess.CompletedProcess:
@@ -177,6 +178,7 @@ def test_call_plan_text_report_and_a_refusal_exits_1(suite: subprocess.Popen[str
 
 
 @pytest.mark.slow
+@pytest.mark.timing  # a real-time jump on the sim rig: run alone
 def test_demo_runs_end_to_end(tmp_path: Path) -> None:
     out_dir, logs = tmp_path / "out", tmp_path / "logs"
     domain = other_domain(2)

@@ -29,6 +29,7 @@ from suite_support import (  # noqa: E402
     ExecutorProcess,
     Suite,
     bare_env,
+    spare_domain,
     start_suite,
     stop_suite,
 )
@@ -65,7 +66,7 @@ def test_jump_refuses_bad_flags_with_one_line(args: list[str], message: str) -> 
 
 def other_domain() -> int:
     """A domain next to this run's, where the module's suite does not run."""
-    return (int(bare_env()["ROS_DOMAIN_ID"]) + 50) % 100 + 1
+    return spare_domain(1)
 
 
 def test_jump_without_a_suite_says_so(tmp_path: Path) -> None:
@@ -85,6 +86,7 @@ def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Suite]:
     stop_suite(s)
 
 
+@pytest.mark.timing  # a real-time jump on the sim rig: run alone
 def test_jump_plans_and_executes_on_the_sim_rig(suite: Suite) -> None:
     result = jump_cli("--height", "0.06", "--terrain", "poppy_seeds", "--plugin", "sim",
                       "--json")
@@ -107,6 +109,7 @@ def test_jump_plans_and_executes_on_the_sim_rig(suite: Suite) -> None:
     assert f"{s['plan_id']}: succeeded: jump done" in suite.node_log("executor_node")
 
 
+@pytest.mark.timing  # the module's suite (its sim rig) serves it: with the jump, alone
 def test_jump_dry_run_a_latched_plan_id_and_a_plan_for_another_terrain(suite: Suite) -> None:
     from terrain_jump.ros.clients import ExecuteJumpClient
 
@@ -133,6 +136,7 @@ def test_jump_dry_run_a_latched_plan_id_and_a_plan_for_another_terrain(suite: Su
     assert wrong.returncode == 1 and "'copley'" in json.loads(wrong.stdout)["message"]
 
 
+@pytest.mark.timing  # real-time jumps under the watchdog: run alone
 def test_the_executor_killed_mid_jump_starts_clean_again(tmp_path: Path) -> None:
     from terrain_jump.params import load_model_params
     from terrain_jump.planning.planner import plan_jump

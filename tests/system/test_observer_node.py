@@ -27,14 +27,17 @@ from suite_support import (  # noqa: E402
     ExecutorProcess,
     ObserverProcess,
     bare_env,
+    spare_domain,
 )
 
+# timing (real-time jumps on the sim rig): run alone (tools/run_pytest.sh).
+pytestmark = pytest.mark.timing
 WAIT_S = 120.0
 
 
 def own_domain() -> int:
     """A domain of this module's own (other modules' suites may run on the run's domain)."""
-    return (int(bare_env()["ROS_DOMAIN_ID"]) + 30) % 100 + 1
+    return spare_domain(2)
 
 
 def jump_in_thread(client: Any, goal: Any) -> tuple[threading.Thread, dict[str, Any]]:
@@ -125,7 +128,7 @@ def test_the_image_path_rendered_frames_tracked_and_recorded(tmp_path: Path) -> 
 
     plan = plan_jump(load_model_params("poppy_seeds"), 0.06, time_limit_s=30.0).plan
     assert plan is not None
-    domain = own_domain() % 100 + 1  # not the other test's (its processes may linger)
+    domain = spare_domain(3)  # not the other test's (its processes may linger)
     env = {"ROS_DOMAIN_ID": str(domain)}
     executor = ExecutorProcess(tmp_path, {"camera_frames": True,
                                           "sim": {"camera_pretrigger_s": 0.1}}, env=env)

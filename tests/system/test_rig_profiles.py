@@ -46,6 +46,7 @@ def _overrides(profile: str) -> dict[str, dict[str, object]]:
             "copley_drive_sim": {"can_channel": group}}
 
 
+@pytest.mark.timing  # real-time jumps through the drivers: run alone
 @pytest.mark.parametrize("profile", ["sim-copley-serial", "sim-copley-can", "sim-ros2-control"])
 def test_a_jump_through_each_driver_reports_the_rigs_hop_height(
     tmp_path: Path, profile: str
@@ -156,6 +157,7 @@ def test_every_sim_profile_resolves_with_its_files_checked() -> None:
         assert counterpart.params_files[1] == executor.params_files[1]
 
 
+@pytest.mark.timing  # a real-time jump through the drive-sim: run alone
 def test_launch_lab_with_the_serial_lab_file_jumps_through_the_drive_it_names(
     tmp_path: Path,
 ) -> None:

@@ -18,8 +18,10 @@ TESTS = Path(__file__).resolve().parents[1]
 
 
 def _run_pytest(tmp_path: Path, *, ci: bool) -> subprocess.CompletedProcess[str]:
+    # (not an xdist worker's variables either: the child is a pytest run of its own)
     env = {k: v for k, v in os.environ.items()
-           if k not in ("AMENT_PREFIX_PATH", "TERRAIN_JUMP_WS_ACTIVE", "CI")}
+           if k not in ("AMENT_PREFIX_PATH", "TERRAIN_JUMP_WS_ACTIVE", "CI")
+           and not k.startswith("PYTEST_XDIST_")}
     env["TERRAIN_JUMP_WS"] = str(tmp_path / "no_workspace")
     if ci:
         env["CI"] = "true"
