@@ -4,8 +4,8 @@
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID are put in os.environ
   here, so nodes the tests start inherit them. The run's first domain is
   1 + pid % 100 (TERRAIN_JUMP_TEST_DOMAIN_ID overrides it; the xdist workers inherit
-  it from the controller); each process of the run (the controller, or xdist worker
-  gwN) has a block of suite_support.DOMAIN_BLOCK domains of its own from there:
+  it from the controller); a run without xdist, and each xdist worker, has a block of
+  suite_support.DOMAIN_BLOCK domains of its own from there (domain_of_worker):
   ROS_DOMAIN_ID is the block's first, suite_support.spare_domain(k) the others.
 - Run without the ROS workspace's environment (``.venv/bin/pytest`` with
   nothing sourced), pytest re-executes itself once with it

@@ -38,9 +38,11 @@ def _wrap(domain: int) -> int:
 
 
 def domain_of_worker(base: int, worker: str) -> int:
-    """The ROS_DOMAIN_ID of a process of the run whose first domain is ``base``: the
-    controller's (worker "") is ``base``, xdist worker gwN's the start of block N."""
-    index = int(worker[2:]) if worker.startswith("gw") and worker[2:].isdigit() else 0
+    """The ROS_DOMAIN_ID of a process of the run whose first domain is ``base``: a run
+    without xdist (worker "") has block 0 (from ``base``), xdist worker gwN block N + 1,
+    so that the parallel run and the run alone after it (tools/run_pytest.sh, one
+    ``base`` for both) never share a domain where a node of the other may linger."""
+    index = int(worker[2:]) + 1 if worker.startswith("gw") and worker[2:].isdigit() else 0
     return _wrap(base + DOMAIN_BLOCK * index)
 
 

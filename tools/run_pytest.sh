@@ -48,6 +48,10 @@ echo "[test] pytest, ROS-free selection paced on the wall clock (-m 'not ros and
 no_ros "$PY" -m pytest -m "$(mark 'not ros and timing')" "${args[@]}"
 timing=$?
 
+# One first DDS domain for both ROS runs: the parallel run's workers take the blocks
+# after the one of the run alone (tests/suite_support.py, domain_of_worker), so a node
+# that lingers after one run is never on a domain of the other.
+export TERRAIN_JUMP_TEST_DOMAIN_ID="${TERRAIN_JUMP_TEST_DOMAIN_ID:-$((1 + $$ % 100))}"
 # pytest in the workspace's environment (a subshell: this script's stays as it is).
 # shellcheck disable=SC1091
 with_ros() { (source tools/ws_env.sh && exec "$@"); }
