@@ -23,7 +23,7 @@ pytest.importorskip("terrain_msgs.action")
 
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from terrain_msgs.msg import ApexObservation, JumpPlan  # noqa: E402
@@ -90,10 +90,17 @@ class Bench:
                                           qos_profile(topics.JUMP_BAG_QOS))
         self.plan_pub = self.observer.create_publisher(JumpPlan, topics.JUMP_PLAN_TOPIC,
                                                        qos_profile(topics.JUMP_PLAN_QOS))
+        # The observer on a single-threaded executor of its own: on one multi-threaded
+        # executor with the executor node in this one process, rclpy's spin loop held the
+        # GIL so much that the observer fell seconds behind (batches recorded after their
+        # jump had ended, goals timing out: every test of this module failed on a 2-core
+        # machine, and passes so).
         self.spinner = MultiThreadedExecutor(num_threads=4, context=ctx)
         self.spinner.add_node(self.executor_node)
-        self.spinner.add_node(self.observer)
         spin(self.spinner)
+        self.observer_spinner = SingleThreadedExecutor(context=ctx)
+        self.observer_spinner.add_node(self.observer)
+        spin(self.observer_spinner)
         self.client = ExecuteJumpClient(node_name="observer_test_client")
         self.client.wait_for_server(WAIT_S)
 
@@ -224,7 +231,7 @@ def _stream_observer(ros_context: Any, spin_in_thread: Any, tmp_path: Path
                             qos_profile(topics.APEX_QOS))
     obs.create_subscription(String, topics.JUMP_BAG_TOPIC, lambda m: bags.append(m.data),
                             qos_profile(topics.JUMP_BAG_QOS))
-    spinner = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    spinner = SingleThreadedExecutor(context=ros_context)  # see Bench
     spinner.add_node(obs)
     spin_in_thread(spinner)
     return obs, apexes, bags
