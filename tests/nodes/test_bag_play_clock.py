@@ -82,7 +82,10 @@ def test_clock_follows_the_bag_time_as_played(ros_context: Any, spin_in_thread: 
     spin_in_thread(executor)
     played = subprocess.run(
         [str(TERRAIN_JUMP), "bag", "play", str(bag), "--start-offset", str(OFFSET_S),
-         "--rate", str(RATE), "--clock", str(CLOCK_HZ), "--json"],
+         "--rate", str(RATE), "--clock", str(CLOCK_HZ), "--json",
+         # the listener in this process has been seen to match the player's publishers
+         # more than the default 1 s late (it then got 1-9 clock messages)
+         "--delay", "3"],
         capture_output=True, text=True, env=bare_env(), timeout=120)
     assert played.returncode == 0, played.stderr
     result = json.loads(played.stdout)

@@ -6,7 +6,8 @@
                                           to its last complete chunk (metadata rebuilt; the
                                           damaged file kept as <name>.mcap.damaged)
     terrain-jump bag play BAG [--rate R] [--topics T ...] [--loop] [--start-offset S]
-                          [--clock [HZ]]  republished with the recorded timing and QoS
+                          [--delay S] [--clock [HZ]]
+                                          republished with the recorded timing and QoS
                                           on this shell's ROS_DOMAIN_ID (as ros2 bag play);
                                           --clock also publishes the bag's time as played
                                           on /clock at HZ (default 40, as ros2 bag play)
@@ -33,6 +34,8 @@ PROG = "terrain-jump bag"
 DEFAULT_CLOCK_RATE_HZ = 40.0
 #: Beyond this a /clock stream only loads the graph (ros2_control runs at 1 kHz).
 MAX_CLOCK_RATE_HZ = 10_000.0
+# [s] the wait for subscribers to match before the first message (ros/player.py's default)
+DEFAULT_PLAY_DELAY_S = 1.0
 
 
 def add_parser(subparsers: Any) -> None:
@@ -69,6 +72,12 @@ def add_parser(subparsers: Any) -> None:
     play.add_argument("--loop", action="store_true", help="play again and again")
     play.add_argument("--start-offset", type=non_negative_float, default=0.0, metavar="S",
                       help="skip the bag's first S seconds")
+    play.add_argument("--delay", type=non_negative_float, default=DEFAULT_PLAY_DELAY_S,
+                      metavar="S",
+                      help="wait S seconds after advertising the topics before the first "
+                      "message (as ros2 bag play --delay), so that subscribers match: "
+                      "volatile topics lose what is published before (default "
+                      f"{DEFAULT_PLAY_DELAY_S:g})")
     play.add_argument("--clock", type=positive_float_at_most(MAX_CLOCK_RATE_HZ, "Hz"),
                       nargs="?", const=DEFAULT_CLOCK_RATE_HZ, default=0.0, metavar="HZ",
                       help="also publish rosgraph_msgs/Clock on /clock at HZ (default "
@@ -138,7 +147,7 @@ def run_play(args: argparse.Namespace) -> int:
     try:
         result = play_bag(args.bag, rate=args.rate, topic_names=args.topics,
                           start_offset_s=args.start_offset, loop=args.loop,
-                          clock_rate_hz=args.clock)
+                          clock_rate_hz=args.clock, discovery_wait_s=args.delay)
     except BagError as exc:
         return report_error(f"{PROG} play", str(exc), EXIT_USAGE)
     except KeyboardInterrupt:

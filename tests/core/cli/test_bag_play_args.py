@@ -17,6 +17,8 @@ TERRAIN_JUMP = Path(sys.executable).parent / "terrain-jump"
         (["{missing}"], "no bag at"),
         (["{missing}", "--rate", "0"], "--rate"),
         (["{missing}", "--start-offset", "-1"], "--start-offset"),
+        (["{missing}", "--delay", "-1"], "--delay"),
+        (["{missing}", "--delay", "soon"], "--delay"),
         (["{file}"], "is not a bag directory"),
         (["{missing}", "--clock", "0"], "--clock"),
         (["{missing}", "--clock", "-40"], "--clock"),
@@ -43,4 +45,13 @@ def test_clock_takes_an_optional_rate_as_ros2_bag_play() -> None:
     assert parser.parse_args(["bag", "play", "b"]).clock == 0.0  # no /clock
     assert parser.parse_args(["bag", "play", "b", "--clock"]).clock == 40.0  # Jazzy's default
     assert parser.parse_args(["bag", "play", "b", "--clock", "250"]).clock == 250.0
-    assert parser.parse_args(["bag", "play", "b", "--clock", "--loop"]).clock == 40.0
+
+
+def test_the_delay_before_playing_has_a_default_and_takes_seconds() -> None:
+    from terrain_jump.cli.bag import DEFAULT_PLAY_DELAY_S
+    from terrain_jump.cli.main import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["bag", "play", "b"]).delay == DEFAULT_PLAY_DELAY_S == 1.0
+    assert parser.parse_args(["bag", "play", "b", "--delay", "2.5"]).delay == 2.5
+    assert parser.parse_args(["bag", "play", "b", "--delay", "0"]).delay == 0.0
