@@ -53,30 +53,6 @@ _REFUSALS = frozenset(
 )
 
 
-@dataclass
-class PlanOutcome:
-    """What a planning attempt produced (a plan only when its status is PLANNED)."""
-
-    status: PlanStatus
-    message: str
-    plan: Plan | None = None
-    solution: NLPSolution | None = None  # the last solve's, also when it failed
-    simulation: SimulationResult | None = None  # the last verification's
-    total_time_s: float = 0.0
-    solve_time_s: float = 0.0  # IPOPT time of all solves of this request
-    iterations: int = 0
-    corrections: int = 0
-    timings: dict[str, float] = field(default_factory=dict)
-    # What this target's planning learnt for a neighbouring target's (kept with its
-    # solution in the solution cache).
-    hints: WarmHints = field(default_factory=lambda: WarmHints())
-
-    @property
-    def success(self) -> bool:
-        """True when there is a verified plan."""
-        return self.status is PlanStatus.PLANNED
-
-
 # A neighbour's factors are hints to the next solve (WarmHints, kept in the solution
 # cache): used only inside these ranges, otherwise dropped, never refused. A limit factor
 # in (0.5, 1] (a correction that tightened a limit by half or more is no starting point),
@@ -133,3 +109,27 @@ class WarmHints:
 
 #: No hints: a cold start's (and the default wherever hints are optional).
 NO_HINTS = WarmHints()
+
+
+@dataclass
+class PlanOutcome:
+    """What a planning attempt produced (a plan only when its status is PLANNED)."""
+
+    status: PlanStatus
+    message: str
+    plan: Plan | None = None
+    solution: NLPSolution | None = None  # the last solve's, also when it failed
+    simulation: SimulationResult | None = None  # the last verification's
+    total_time_s: float = 0.0
+    solve_time_s: float = 0.0  # IPOPT time of all solves of this request
+    iterations: int = 0
+    corrections: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+    # What this target's planning learnt for a neighbouring target's (kept with its
+    # solution in the solution cache).
+    hints: WarmHints = NO_HINTS
+
+    @property
+    def success(self) -> bool:
+        """True when there is a verified plan."""
+        return self.status is PlanStatus.PLANNED

@@ -554,49 +554,51 @@ def plan_landing(step: LandingInput) -> Landing:
     prefix = step.prefix or run_prefix(params, HermiteCommand.from_samples(
         solution.time_s, solution.command[0], solution.command[1]), rtol=VERIFY_RTOL,
         atol=VERIFY_ATOL, saturate_current=False)
-    # Two passes: the first stops each screen at its first bounce (a candidate that
-    # bounces is never the first choice) and takes the first candidate that lands once
-    # within the limits, the run it screened being the whole screen; only when none does
-    # is every candidate screened in full, for the best of those that bounce.
-    screens: dict[int, tuple[tuple[FloatList, FloatList, FloatList], SimulationResult]] = {}
-    best: tuple[tuple[float, ...], int, tuple[FloatList, FloatList, FloatList],
-                SimulationResult] | None = None
-    for full in (False, True):
-        for index in _candidate_order(step.first_candidate):
-            candidate = LANDING_CANDIDATES[index]
-            pre = candidate[0]
-            known = screens.get(index)
-            if known is not None and _landing_figures(params, known[1], apex)[0] < 2:
-                continue  # not stopped at a bounce: its first screen was the whole screen
-            if pre not in touchdowns:  # touchdown with this extension held
-                probe = _landing_samples(t_pre, None, candidate, brake)
-                touchdowns[pre] = prefix.first_landing_s(_whole_command(solution, probe),
-                                                         within_s=LANDING_PROBE_S)
-            samples = _landing_samples(t_pre, touchdowns[pre], candidate, brake)
-            command = _whole_command(solution, samples)
-            if index not in screens:
-                t_fine = np.linspace(apex, samples[0][-1], 400)
-                if float(np.max(np.abs(command.evaluate(t_fine)[1]))) > speed_limit:
-                    continue
-            screen = simulate(params, command, prefix=prefix, until="rest",
-                              max_rest_wait_s=LANDING_SCREEN_S,
-                              closed_form_wait_s=MAX_REST_WAIT_S,
-                              stop_after_landings=None if full else 1)
-            screens[index] = (samples, screen)
-            landings, force, stroke, rod_foot = _landing_figures(params, screen, apex)
-            inside = max(force, stroke, rod_foot) <= 1.0
-            if inside and landings == 1:
-                best = ((0.0, 1.0, force), index, samples, screen)
-                break
-        if best is not None:
+    Samples = tuple[FloatList, FloatList, FloatList]
+
+    def screen(index: int, *, stop_at_bounce: bool) -> tuple[Samples, SimulationResult] | None:
+        """Candidate ``index`` simulated through its landing (None: its command is too
+        fast); ``stop_at_bounce`` ends the run at its second touchdown."""
+        candidate = LANDING_CANDIDATES[index]
+        pre = candidate[0]
+        if pre not in touchdowns:  # touchdown with this extension held
+            probe = _landing_samples(t_pre, None, candidate, brake)
+            touchdowns[pre] = prefix.first_landing_s(_whole_command(solution, probe),
+                                                     within_s=LANDING_PROBE_S)
+        samples = _landing_samples(t_pre, touchdowns[pre], candidate, brake)
+        command = _whole_command(solution, samples)
+        t_fine = np.linspace(apex, samples[0][-1], 400)
+        if float(np.max(np.abs(command.evaluate(t_fine)[1]))) > speed_limit:
+            return None
+        return samples, simulate(params, command, prefix=prefix, until="rest",
+                                 max_rest_wait_s=LANDING_SCREEN_S,
+                                 closed_form_wait_s=MAX_REST_WAIT_S,
+                                 stop_after_landings=1 if stop_at_bounce else None)
+
+    # A candidate that bounces is never the first choice, so each screen stops at its
+    # first bounce, and the first candidate that lands once within the limits is taken
+    # (its screen was whole). Only when none does are the bounced ones screened in full,
+    # for the best of all.
+    screens: dict[int, tuple[Samples, SimulationResult]] = {}
+    best: tuple[tuple[float, ...], int, Samples, SimulationResult] | None = None
+    for index in _candidate_order(step.first_candidate):
+        screened = screen(index, stop_at_bounce=True)
+        if screened is None:
+            continue
+        screens[index] = screened
+        landings, force, stroke, rod_foot = _landing_figures(params, screened[1], apex)
+        if landings == 1 and max(force, stroke, rod_foot) <= 1.0:
+            best = ((0.0, 1.0, force), index, *screened)
             break
-    if best is None:  # nothing landed once within the limits: the best of all, in full
-        for index, (samples, screen) in screens.items():
-            landings, force, stroke, rod_foot = _landing_figures(params, screen, apex)
+    if best is None:
+        for index, (samples, run) in screens.items():
+            if _landing_figures(params, run, apex)[0] >= 2:  # stopped at its bounce
+                samples, run = screen(index, stop_at_bounce=False) or (samples, run)
+            landings, force, stroke, rod_foot = _landing_figures(params, run, apex)
             inside = max(force, stroke, rod_foot) <= 1.0
             key = (0.0 if inside else 1.0, float(landings), force)
             if best is None or key < best[0]:
-                best = (key, index, samples, screen)
+                best = (key, index, samples, run)
     if best is None:  # every candidate too fast: hold the apex command (as before)
         empty: FloatList = []
         return Landing(empty, empty, empty, None, 0, math.inf, math.inf, math.inf,
@@ -767,13 +769,13 @@ class _Tally:
 
     def outcome(self, status: PlanStatus, message: str, solved: Solved,
                 verification: Verification | None, *, plan: Plan | None = None,
-                hints: WarmHints | None = None) -> PlanOutcome:
+                hints: WarmHints = NO_HINTS) -> PlanOutcome:
         return PlanOutcome(
             status, message, plan=plan, solution=solved.solution,
             simulation=None if verification is None else verification.simulation,
             total_time_s=time.perf_counter() - self.start, solve_time_s=self.solve_time_s,
             iterations=self.iterations, corrections=self.corrections,
-            timings=self.timings, hints=hints or NO_HINTS,
+            timings=self.timings, hints=hints,
         )
 
 
