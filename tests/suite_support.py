@@ -46,6 +46,15 @@ def domain_of_worker(base: int, worker: str) -> int:
     return _wrap(base + DOMAIN_BLOCK * index)
 
 
+#: [s] The executor's watchdog in tests that run the executor node, the sim rig's servo
+#: thread, an rclpy executor and a client in one process: they share its GIL, and a plugin
+#: call waits for it behind rclpy's spin loop for up to ~0.7 s (py-spy: the servo thread
+#: held the rig's lock with 1-7 ms of CPU in 0.3-0.7 s), which a node in a process of its
+#: own does not see. The 0.5 s of params/executor_node.yaml then stops healthy jumps; those
+#: tests are not about the watchdog (the stalled plugin's test sets its own).
+IN_PROCESS_WATCHDOG_S = 5.0
+
+
 def spare_domain(k: int) -> int:
     """Spare domain ``k`` (1 .. DOMAIN_BLOCK - 1) of this process of the run."""
     if not 1 <= k < DOMAIN_BLOCK:

@@ -26,6 +26,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from terrain_msgs.msg import ActuatorStateBatch  # noqa: E402
 
+from suite_support import IN_PROCESS_WATCHDOG_S  # noqa: E402
 from terrain_jump import topics  # noqa: E402
 from terrain_jump.hardware.interface import WriteResult  # noqa: E402
 from terrain_jump.hardware.sim import SimRig  # noqa: E402
@@ -86,15 +87,6 @@ def plans() -> dict[str, Plan]:
         assert outcome.plan is not None, outcome.message
         out[terrain] = outcome.plan
     return out
-
-
-# The node, the sim rig's servo thread, the test's 4-thread rclpy executor and the client
-# share this one process's GIL: a plugin call waits for it behind rclpy's busy spin loop
-# for up to ~0.7 s (py-spy: the servo thread held the rig's lock, waiting for the GIL,
-# with 1-7 ms of CPU in 0.3-0.7 s), which a node in a process of its own does not see. The
-# watchdog (0.5 s in params/executor_node.yaml) then fires on a healthy plugin; these
-# tests are not about it (the stalled plugin's test sets its own).
-IN_PROCESS_WATCHDOG_S = 5.0
 
 
 class Rig:

@@ -28,7 +28,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from terrain_msgs.msg import ApexObservation, JumpPlan  # noqa: E402
 
-from suite_support import TERRAIN_JUMP, bare_env  # noqa: E402
+from suite_support import IN_PROCESS_WATCHDOG_S, TERRAIN_JUMP, bare_env  # noqa: E402
 from terrain_jump import topics  # noqa: E402
 from terrain_jump.bags.reader import bag_info, read_messages  # noqa: E402
 from terrain_jump.params import load_model_params  # noqa: E402
@@ -56,13 +56,6 @@ def plan() -> Plan:
     outcome = plan_jump(load_model_params("poppy_seeds"), 0.06, time_limit_s=30.0)
     assert outcome.plan is not None, outcome.message
     return outcome.plan
-
-
-# The executor node, the sim rig's servo thread, the observer, the test's rclpy executor
-# and the client share this process's GIL: a plugin call can wait for it for up to ~0.7 s
-# behind rclpy's busy spin loop, and the watchdog's 0.5 s (params/executor_node.yaml)
-# would stop a healthy jump. The executor's watchdog is not what these tests are about.
-IN_PROCESS_WATCHDOG_S = 5.0
 
 
 class Bench:
