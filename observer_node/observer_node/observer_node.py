@@ -69,7 +69,7 @@ from terrain_jump.bags.recorder import JumpRecorder
 from terrain_jump.bags.writer import TopicSpec, suite_topics
 from terrain_jump.observation.apex import ObservationError, detect_apex
 from terrain_jump.observation.tracker import BallTracker
-from terrain_jump.ros.node import StartupError, SuiteNode, run_node
+from terrain_jump.ros.node import SINGLE_THREADED, StartupError, SuiteNode, run_node
 from terrain_jump.ros.parameters import OBSERVER_PARAMETERS
 from terrain_jump.ros.qos import qos_profile
 
@@ -481,7 +481,9 @@ def _directory_problem(path: Path) -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Console entry point ``observer_node``; returns the exit code."""
-    return run_node(lambda argv: ObserverNode(argv=argv), NODE_NAME, args)
+    # One mutually exclusive group: single-threaded (ros.node.SINGLE_THREADED says why).
+    return run_node(lambda argv: ObserverNode(argv=argv), NODE_NAME, args,
+                    num_threads=SINGLE_THREADED)
 
 
 if __name__ == "__main__":

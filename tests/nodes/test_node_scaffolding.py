@@ -27,6 +27,7 @@ from terrain_jump.plan import Plan  # noqa: E402
 from terrain_jump.planning.request import DEFAULT_TIME_LIMIT_S  # noqa: E402
 from terrain_jump.ros import clients, conversions  # noqa: E402
 from terrain_jump.ros.node import (  # noqa: E402
+    SINGLE_THREADED,
     ParameterSpec,
     ParameterSpecError,
     StartupError,
@@ -269,6 +270,42 @@ def test_run_node_stops_cleanly_on_an_external_shutdown(
     assert built[0].stops == 1  # the stop() hook ran once, before destruction
     assert f"[{NAME}]: stopped" in err
     assert not rclpy.ok()  # the default context is down again for the next test
+
+
+@pytest.mark.parametrize(("num_threads", "in_spinning_thread"),
+                         [(SINGLE_THREADED, True), (4, False)])
+def test_run_node_spins_single_threaded_only_when_asked(
+    num_threads: int, in_spinning_thread: bool, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """SINGLE_THREADED runs every callback in the thread that called run_node (a
+    SingleThreadedExecutor); more threads hand them to a MultiThreadedExecutor's pool."""
+    import rclpy
+
+    callback_threads: list[threading.Thread] = []
+
+    def factory(argv: list[str]) -> TinyNode:
+        node = TinyNode(argv=argv)
+
+        def record_and_stop() -> None:
+            if not callback_threads:
+                callback_threads.append(threading.current_thread())
+                rclpy.shutdown(context=node.context)
+
+        node.create_timer(0.01, record_and_stop)
+        return node
+
+    code = run_node(factory, NAME, [NAME], num_threads=num_threads)
+    capfd.readouterr()
+    assert code == 0 and len(callback_threads) == 1
+    assert (callback_threads[0] is threading.current_thread()) is in_spinning_thread
+
+
+def test_run_node_refuses_a_thread_count_below_1_before_touching_rclpy() -> None:
+    import rclpy
+
+    with pytest.raises(ValueError, match="num_threads must be >= 1, got 0"):
+        run_node(lambda argv: TinyNode(argv=argv), NAME, [NAME], num_threads=0)
+    assert not rclpy.ok()  # nothing was initialised
 
 
 # --- clients.py helpers ----------------------------------------------------------

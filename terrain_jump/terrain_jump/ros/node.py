@@ -14,9 +14,8 @@ of :class:`ParameterSpec`; this module gives it
 * :class:`StartupError`: raised by a node's constructor when it cannot run;
 * :func:`console`: an INFO line on stderr for when the context is already shut
   down (rclpy's SIGINT handler does that first) and /rosout logging fails;
-* :func:`run_node`: the console entry point's body (init, a
-  MultiThreadedExecutor, exit codes, SIGINT / SIGTERM handled by the node itself,
-  clean shutdown).
+* :func:`run_node`: the console entry point's body (init, an executor, exit
+  codes, SIGINT / SIGTERM handled by the node itself, clean shutdown).
 
 The tables themselves are ROS-free data (:mod:`terrain_jump.parameter_spec`), so
 ``terrain-jump launch`` checks parameter overrides against them without rclpy.
@@ -40,7 +39,12 @@ from rcl_interfaces.msg import (
     ParameterType,
 )
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -54,7 +58,7 @@ from terrain_jump.parameter_spec import ParameterSpec as CoreParameterSpec
 
 __all__ = [
     "ParameterDefault", "ParameterSpec", "ParameterSpecError", "StartupError", "SuiteNode",
-    "check_parameter_table", "console", "declare_all", "run_node",
+    "SINGLE_THREADED", "check_parameter_table", "console", "declare_all", "run_node",
 ]
 
 #: Exit code of a node that could not start (bad parameter, missing file...).
@@ -62,6 +66,10 @@ EXIT_STARTUP_FAILED = 1
 #: Threads of the node's executor: a long service callback (a solve) in a
 #: reentrant group must not block the parameter services.
 DEFAULT_EXECUTOR_THREADS = 4
+#: ``num_threads`` of a node whose callbacks are short and share one mutually exclusive
+#: group: a SingleThreadedExecutor, which is all such a node can use (one callback at
+#: a time) and costs least: no hand-over to a worker thread per callback.
+SINGLE_THREADED = 1
 #: How long run_node waits for the executor's callbacks to finish on shutdown [s].
 EXECUTOR_SHUTDOWN_TIMEOUT_S = 5.0
 #: How often the spin loop looks at the stop flag its signal handler sets [s].
@@ -194,6 +202,8 @@ def run_node(
     """Run one node until SIGINT / SIGTERM / shutdown; the body of a node's ``main()``.
 
     ``factory(argv)`` builds the node (``argv``: ``args``, else ``sys.argv``).
+    ``num_threads``: the MultiThreadedExecutor's threads; :data:`SINGLE_THREADED` (1)
+    spins a SingleThreadedExecutor instead (see there why).
     Returns the exit code: 0 after a clean stop (SIGINT, SIGTERM, an external
     shutdown), 1 when the node cannot start (StartupError, or a parameter
     rclpy refuses), logged as FATAL ``cannot start: ...``.
@@ -209,6 +219,8 @@ def run_node(
     run, the node is destroyed, the context shut down and the previous signal
     handlers put back.
     """
+    if num_threads < 1:
+        raise ValueError(f"run_node: num_threads must be >= 1, got {num_threads}")
     argv = list(sys.argv if args is None else args)
     stop_requested = threading.Event()
     previous: dict[signal.Signals, Any] = {}
@@ -220,7 +232,8 @@ def run_node(
         rclpy.init(args=args)
     logger = rclpy.logging.get_logger(node_name)
     node: Node | None = None
-    executor = MultiThreadedExecutor(num_threads=num_threads)
+    executor: Executor = (SingleThreadedExecutor() if num_threads == SINGLE_THREADED
+                          else MultiThreadedExecutor(num_threads=num_threads))
     code = 0
     try:
         node = factory(argv)

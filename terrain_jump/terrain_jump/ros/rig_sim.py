@@ -40,7 +40,7 @@ from terrain_jump.hardware.copley.drive_sim import PvtDriveCore, SimulatedCopley
 from terrain_jump.hardware.interface import CameraSamples, CameraSource
 from terrain_jump.params import load_model_params
 from terrain_jump.ros.conversions import rod_track_batch
-from terrain_jump.ros.node import StartupError, SuiteNode, run_node
+from terrain_jump.ros.node import SINGLE_THREADED, StartupError, SuiteNode, run_node
 from terrain_jump.ros.parameters import COPLEY_DRIVE_SIM_PARAMETERS
 from terrain_jump.ros.qos import qos_profile
 
@@ -163,7 +163,8 @@ class CopleyDriveSimNode(SuiteNode):
 
 def copley_drive_sim_main(args: list[str] | None = None) -> int:
     """Entry point of the ``copley_drive_sim`` node."""
-    return run_node(CopleyDriveSimNode, "copley_drive_sim", args, num_threads=2)
+    # Short callbacks in the default group: single-threaded (ros.node.SINGLE_THREADED says why).
+    return run_node(CopleyDriveSimNode, "copley_drive_sim", args, num_threads=SINGLE_THREADED)
 
 
 if __name__ == "__main__":

@@ -60,7 +60,7 @@ from terrain_jump.hardware.ros2_control import (
     validate_trajectory,
 )
 from terrain_jump.params import load_model_params
-from terrain_jump.ros.node import StartupError, SuiteNode, run_node
+from terrain_jump.ros.node import SINGLE_THREADED, StartupError, SuiteNode, run_node
 from terrain_jump.ros.parameters import SIM_CONTROLLER_PARAMETERS
 from terrain_jump.simulation.plant import Plant, SimulationError
 
@@ -264,7 +264,9 @@ class SimControllerNode(SuiteNode):
 
 def node_main(args: list[str] | None = None) -> int:
     """Entry point of the ``sim_controller`` node (launch profile ``sim-ros2-control``)."""
-    return run_node(SimControllerNode, "joint_trajectory_controller", args, num_threads=2)
+    # Short callbacks in the default group: single-threaded (ros.node.SINGLE_THREADED says why).
+    return run_node(SimControllerNode, "joint_trajectory_controller", args,
+                    num_threads=SINGLE_THREADED)
 
 
 def main(argv: list[str] | None = None) -> int:
