@@ -1,7 +1,7 @@
 """The executor node in this process, over real DDS: /execute_jump on the sim rig.
 
 The node (executor_node.ExecutorNode) runs on an isolated rclpy Context spun
-by a MultiThreadedExecutor in a thread; goals go through
+by a SuiteMultiThreadedExecutor in a thread; goals go through
 terrain_jump.ros.clients.ExecuteJumpClient (its own Context, as the CLI's).
 The plans are real: the core planner's 60 mm on poppy seeds (the rig's
 terrain) and on rigid ground. Faults come from real plugins: the sim rig with
@@ -22,7 +22,6 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("terrain_msgs.action")
 
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from terrain_msgs.msg import ActuatorStateBatch  # noqa: E402
 
@@ -35,6 +34,7 @@ from terrain_jump.plan import Plan  # noqa: E402
 from terrain_jump.planning.planner import plan_jump  # noqa: E402
 from terrain_jump.ros import conversions  # noqa: E402
 from terrain_jump.ros.clients import ExecuteJumpClient  # noqa: E402
+from terrain_jump.ros.executors import SuiteMultiThreadedExecutor  # noqa: E402
 from terrain_jump.ros.node import StartupError  # noqa: E402
 from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
@@ -104,7 +104,7 @@ class Rig:
             ActuatorStateBatch, topics.ACTUATOR_STATE_TOPIC, self.batches.append,
             qos_profile(topics.ACTUATOR_STATE_QOS),
         )
-        self.executor = MultiThreadedExecutor(num_threads=4, context=ctx)
+        self.executor = SuiteMultiThreadedExecutor(num_threads=4, context=ctx)
         self.executor.add_node(self.node)
         spin(self.executor)
         self.client = ExecuteJumpClient(node_name="executor_test_client")

@@ -23,7 +23,7 @@ pytest.importorskip("terrain_msgs.action")
 
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from terrain_msgs.msg import ApexObservation, JumpPlan  # noqa: E402
@@ -36,6 +36,7 @@ from terrain_jump.plan import Plan  # noqa: E402
 from terrain_jump.planning.planner import plan_jump  # noqa: E402
 from terrain_jump.ros import conversions  # noqa: E402
 from terrain_jump.ros.clients import ExecuteJumpClient  # noqa: E402
+from terrain_jump.ros.executors import SuiteMultiThreadedExecutor  # noqa: E402
 from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
 executor_node = pytest.importorskip("executor_node.executor_node")
@@ -88,7 +89,7 @@ class Bench:
         # GIL so much that the observer fell seconds behind (batches recorded after their
         # jump had ended, goals timing out: every test of this module failed on a 2-core
         # machine, and passes so).
-        self.spinner = MultiThreadedExecutor(num_threads=4, context=ctx)
+        self.spinner = SuiteMultiThreadedExecutor(num_threads=4, context=ctx)
         self.spinner.add_node(self.executor_node)
         spin(self.spinner)
         self.observer_spinner = SingleThreadedExecutor(context=ctx)

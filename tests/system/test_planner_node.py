@@ -26,12 +26,12 @@ rclpy = pytest.importorskip("rclpy")
 terrain_msgs = pytest.importorskip("terrain_msgs.msg")
 
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from terrain_msgs.msg import JumpPlan  # noqa: E402
 from terrain_msgs.srv import PlanJump  # noqa: E402
 
 from suite_support import HOLD_ENV, Suite, bare_env, start_suite, stop_suite  # noqa: E402
 from terrain_jump.ros import conversions  # noqa: E402
+from terrain_jump.ros.executors import SuiteMultiThreadedExecutor  # noqa: E402
 from terrain_jump.ros.qos import qos_profile  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
@@ -110,7 +110,7 @@ class Client:
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id())
         self.node = rclpy.create_node("planner_test_client", context=self.ctx)
-        self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
+        self.executor = SuiteMultiThreadedExecutor(num_threads=2, context=self.ctx)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()

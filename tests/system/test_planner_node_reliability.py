@@ -223,15 +223,16 @@ def test_a_burst_of_requests_from_separate_clients_gets_an_answer_each(
     10), and invalid ones got `busy:`. Now each of 50 separate clients gets its own
     answer during a solve: valid requests `busy:`, invalid ones their own error (the
     ranges quoted), and the held request its plan afterwards."""
-    from rclpy.executors import MultiThreadedExecutor
     from terrain_msgs.srv import PlanJump
+
+    from terrain_jump.ros.executors import SuiteMultiThreadedExecutor
 
     hold = tmp_path / "hold"
     hold.touch()
     p = planners(env={HOLD_ENV: str(hold)})
     p.wait_ready()
     node = rclpy.create_node("burst_test", context=ros_context)
-    executor = MultiThreadedExecutor(num_threads=4, context=ros_context)
+    executor = SuiteMultiThreadedExecutor(num_threads=4, context=ros_context)
     executor.add_node(node)
     spin_in_thread(executor)
     from terrain_jump.ros.qos import plan_jump_qos

@@ -120,8 +120,10 @@ def serve(suffix: str) -> int:
     """Run the server until SIGINT/SIGTERM (the subprocess of the tests)."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
+
+    from terrain_jump.ros.executors import SuiteMultiThreadedExecutor
 
     # As the suite's nodes do (terrain_jump.ros.node.run_node): a Python handler and
     # spin_once with a time-out, so the handler runs (executor.spin() waits in rcl for
@@ -133,7 +135,7 @@ def serve(suffix: str) -> int:
     rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]),
                signal_handler_options=SignalHandlerOptions.NO)
     node = make_server_node(ctx, suffix)
-    executor = MultiThreadedExecutor(num_threads=4, context=ctx)
+    executor = SuiteMultiThreadedExecutor(num_threads=4, context=ctx)
     executor.add_node(node)
     print(READY, flush=True)
     try:
@@ -417,13 +419,14 @@ def in_process_server(
 ) -> Iterator[str]:
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import MultiThreadedExecutor
+
+    from terrain_jump.ros.executors import SuiteMultiThreadedExecutor
 
     suffix = uuid.uuid4().hex[:8]
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain_id)
     node = make_server_node(ctx, suffix)
-    executor = MultiThreadedExecutor(num_threads=4, context=ctx)
+    executor = SuiteMultiThreadedExecutor(num_threads=4, context=ctx)
     executor.add_node(node)
     spin_in_thread(executor)
     try:

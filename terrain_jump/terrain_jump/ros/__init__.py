@@ -6,6 +6,8 @@
   declared up front (descriptions, ranges, unknown keys of the params file
   refused), StartupError, the console fallback logger and ``run_node`` (the
   body of a node's ``main()``: executor, exit codes, clean shutdown);
+* :mod:`~terrain_jump.ros.executors`: rclpy's MultiThreadedExecutor with its
+  re-queueing of waiting handlers mended (the nodes' and the in-process tests');
 * :mod:`~terrain_jump.ros.parameters`: the nodes' parameter tables as ROS-free data
   (the nodes declare them; ``terrain-jump launch`` checks ``--params`` against them);
 * :mod:`~terrain_jump.ros.clients`: clients of the running suite on their own

@@ -14,8 +14,9 @@ of :class:`ParameterSpec`; this module gives it
 * :class:`StartupError`: raised by a node's constructor when it cannot run;
 * :func:`console`: an INFO line on stderr for when the context is already shut
   down (rclpy's SIGINT handler does that first) and /rosout logging fails;
-* :func:`run_node`: the console entry point's body (init, an executor, exit
-  codes, SIGINT / SIGTERM handled by the node itself, clean shutdown).
+* :func:`run_node`: the console entry point's body (init, an executor of
+  :mod:`terrain_jump.ros.executors` or rclpy's single-threaded one, exit codes,
+  SIGINT / SIGTERM handled by the node itself, clean shutdown).
 
 The tables themselves are ROS-free data (:mod:`terrain_jump.parameter_spec`), so
 ``terrain-jump launch`` checks parameter overrides against them without rclpy.
@@ -39,12 +40,7 @@ from rcl_interfaces.msg import (
     ParameterType,
 )
 from rclpy.exceptions import ParameterException
-from rclpy.executors import (
-    Executor,
-    ExternalShutdownException,
-    MultiThreadedExecutor,
-    SingleThreadedExecutor,
-)
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -55,6 +51,7 @@ from terrain_jump.parameter_spec import (
     check_parameter_table,
 )
 from terrain_jump.parameter_spec import ParameterSpec as CoreParameterSpec
+from terrain_jump.ros.executors import SuiteMultiThreadedExecutor
 
 __all__ = [
     "ParameterDefault", "ParameterSpec", "ParameterSpecError", "StartupError", "SuiteNode",
@@ -202,8 +199,10 @@ def run_node(
     """Run one node until SIGINT / SIGTERM / shutdown; the body of a node's ``main()``.
 
     ``factory(argv)`` builds the node (``argv``: ``args``, else ``sys.argv``).
-    ``num_threads``: the MultiThreadedExecutor's threads; :data:`SINGLE_THREADED` (1)
-    spins a SingleThreadedExecutor instead (see there why).
+    ``num_threads``: the threads of a
+    :class:`~terrain_jump.ros.executors.SuiteMultiThreadedExecutor` (rclpy's
+    MultiThreadedExecutor, mended); :data:`SINGLE_THREADED` (1) spins a
+    SingleThreadedExecutor instead.
     Returns the exit code: 0 after a clean stop (SIGINT, SIGTERM, an external
     shutdown), 1 when the node cannot start (StartupError, or a parameter
     rclpy refuses), logged as FATAL ``cannot start: ...``.
@@ -233,7 +232,7 @@ def run_node(
     logger = rclpy.logging.get_logger(node_name)
     node: Node | None = None
     executor: Executor = (SingleThreadedExecutor() if num_threads == SINGLE_THREADED
-                          else MultiThreadedExecutor(num_threads=num_threads))
+                          else SuiteMultiThreadedExecutor(num_threads=num_threads))
     code = 0
     try:
         node = factory(argv)
