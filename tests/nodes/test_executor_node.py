@@ -328,3 +328,65 @@ def test_a_lost_goal_response_and_a_lost_result_response_are_recovered(
     # the next goal goes the ordinary way
     again = r.run(plan, dry_run=True)
     assert again.success and again.result.status == "dry_run"
+
+
+def test_a_lost_goal_request_is_sent_again_with_the_same_goal_id(
+        rig: Any, plans: dict[str, Plan], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A goal request written before the DDS writer matched the server's reader is never
+    delivered (rclpy's server_is_ready reads the graph). Here the first request is never
+    sent: with no answer and the goal not listed, the client sends it again, same id."""
+    from rclpy.task import Future
+
+    from terrain_jump.ros import clients
+
+    monkeypatch.setattr(clients, "GOAL_RESEND_S", 0.5)
+    r = rig("sim", sim__realtime=False)
+    action_client = r.client._client
+    real_send = action_client.send_goal_async
+    goal_ids: list[bytes] = []
+
+    def send_goal_async(goal: Any, feedback_callback: Any = None, goal_uuid: Any = None) -> Any:
+        goal_ids.append(bytes(goal_uuid.uuid))
+        if len(goal_ids) == 1:  # lost on the way: nothing reaches the server
+            future = Future()
+            action_client._pending_goal_requests[-1] = future  # as rclpy registers one
+            action_client.add_future(future)
+            return future
+        return real_send(goal, feedback_callback=feedback_callback, goal_uuid=goal_uuid)
+
+    monkeypatch.setattr(action_client, "send_goal_async", send_goal_async)
+    out = r.run(plans["poppy_seeds"], dry_run=True)
+    assert out.success and out.result.status == "dry_run", out.result.message
+    assert len(goal_ids) == 2 and goal_ids[0] == goal_ids[1]
+    assert -1 not in action_client._pending_goal_requests  # the lost one was dropped
+
+
+def test_a_copy_of_a_goal_the_server_has_already_is_refused_and_the_goal_goes_on(
+        rig: Any, plans: dict[str, Plan], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The first request arrives but its answer is lost, and the client, seeing no
+    answer, sends the goal again at once: the server refuses the copy (it has that
+    goal id), and the client goes on with the goal it lists on the status topic."""
+    from rclpy.task import Future
+
+    from terrain_jump.ros import clients
+
+    monkeypatch.setattr(clients, "GOAL_RESEND_S", 0.0)
+    r = rig("sim", sim__realtime=False)
+    action_client = r.client._client
+    real_send = action_client.send_goal_async
+    answers: list[Any] = []
+
+    def send_goal_async(*args: Any, **kwargs: Any) -> Any:
+        future = real_send(*args, **kwargs)
+        if not answers:  # the first answer is taken, and lost to the caller
+            seq = next(s for s, f in action_client._pending_goal_requests.items()
+                       if f is future)
+            action_client._pending_goal_requests[seq] = Future()
+        answers.append(future)
+        return future
+
+    monkeypatch.setattr(action_client, "send_goal_async", send_goal_async)
+    out = r.run(plans["poppy_seeds"], dry_run=True)
+    assert out.success and out.result.status == "dry_run", out.result.message
+    refused = [f for f in answers[1:] if f.done() and not f.result().accepted]
+    assert len(answers) >= 2 and refused, [f.done() for f in answers]

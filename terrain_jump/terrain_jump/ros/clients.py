@@ -297,6 +297,9 @@ class ExecuteOutcome:
 #: How long a goal's (or a finished goal's result) response may lag its status before
 #: the client takes it as lost [s].
 RESPONSE_GRACE_S = 3.0
+#: How long a goal may go without an answer and unlisted before the client takes the
+#: request as lost and sends it again (then twice as long, and so on) [s].
+GOAL_RESEND_S = 2.0
 #: How long an apex may trail its jump's bag on arrival before the client takes it that
 #: the observer found none [s] (the observer publishes the apex first).
 APEX_AFTER_BAG_S = 0.5
@@ -412,8 +415,8 @@ class ExecuteJumpClient(_OwnContextClient):
                 f"before {what} (the executor node stopped or died)")
         if now >= deadline:
             raise NoServiceError(
-                f"{topics.EXECUTE_JUMP_ACTION} on ROS_DOMAIN_ID={self.domain}: no {what} "
-                f"in time")
+                f"{topics.EXECUTE_JUMP_ACTION} on ROS_DOMAIN_ID={self.domain}: {what} did not "
+                f"come in time")
         if should_stop is not None and should_stop():
             raise NoServiceError(f"stopped while waiting for {what}")
         self._executor.spin_once(timeout_sec=0.05)
@@ -453,23 +456,7 @@ class ExecuteJumpClient(_OwnContextClient):
         del self._apexes[:], self._bags[:]
         goal_id = UUID(uuid=list(uuid.uuid4().bytes))
         key = bytes(goal_id.uuid)
-        send = self._client.send_goal_async(goal, feedback_callback=feedback,
-                                            goal_uuid=goal_id)
-        sent_at = time.monotonic()
-        self._gone_since = None
-        handle = None
-        while not send.done():
-            self._wait_step(deadline, should_stop, "an answer to the goal")
-            if key in self._listed and time.monotonic() - sent_at > RESPONSE_GRACE_S:
-                # The server lists the goal (it accepted it) but its response did not
-                # arrive: a service response can be lost to DDS discovery. Go on with a
-                # handle of our own; status and result work by the goal id.
-                handle = self._recovered_handle(goal_id, send)
-                break
-        if handle is None:
-            handle = send.result()
-        if not handle.accepted:
-            raise NoServiceError(f"{topics.EXECUTE_JUMP_ACTION} rejected the goal")
+        handle = self._accepted_handle(goal, goal_id, feedback, deadline, should_stop)
         accepted_at = time.monotonic()
         result_future = handle.get_result_async()
         asked_at = accepted_at
@@ -537,16 +524,63 @@ class ExecuteJumpClient(_OwnContextClient):
                 return apex, bag
             self._executor.spin_once(timeout_sec=0.05)
 
-    def _recovered_handle(self, goal_id: Any, send: Any) -> Any:
-        """A client goal handle for an accepted goal whose response (the future ``send``)
-        was lost. rclpy has no public way to adopt a goal: the handle is registered as
-        rclpy's own response handler would, and the pending request is dropped, so a
-        response that does come after all is ignored (rclpy warns) instead of raising
-        "Two goals were accepted with the same ID"."""
+    def _accepted_handle(self, goal: Any, goal_id: Any, feedback: Callable[[Any], None],
+                         deadline: float, should_stop: Callable[[], bool] | None) -> Any:
+        """Send the goal; its handle once the server accepted it (NoServiceError if it
+        refused it, at the deadline, or when the server vanishes).
+
+        Two losses to DDS discovery are recovered. A lost response: the server lists the
+        goal on the status topic, the client goes on with a handle of its own. A lost
+        request (rclpy's ``server_is_ready`` reads the graph, and a request written before
+        the DDS writer matched the server's reader is never delivered): neither an answer
+        nor the goal listed for :data:`GOAL_RESEND_S` (doubling each time), the same goal
+        (same id) goes again. A server that has it already refuses the copy; the goal is
+        then listed, and the client goes on with a handle of its own.
+        """
+        key = bytes(goal_id.uuid)
+        send = self._client.send_goal_async(goal, feedback_callback=feedback,
+                                            goal_uuid=goal_id)
+        first_sent_at = sent_at = time.monotonic()
+        resends = 0
+        self._gone_since = None
+        while True:
+            if send.done():
+                handle = send.result()
+                if handle.accepted or resends == 0:
+                    break
+                # A refused copy: was the first request accepted after all?
+                if key in self._listed:
+                    return self._recovered_handle(goal_id, None)
+                if time.monotonic() - sent_at > RESPONSE_GRACE_S:
+                    break
+            self._wait_step(deadline, should_stop, "an answer to the goal")
+            now = time.monotonic()
+            if key in self._listed:
+                if now - first_sent_at > RESPONSE_GRACE_S:
+                    # Listed (accepted) but the response did not arrive: it was lost.
+                    return self._recovered_handle(goal_id, send)
+            elif not send.done() and now - sent_at > GOAL_RESEND_S * 2**resends:
+                self._client._remove_pending_goal_request(send)  # a late answer is ignored
+                send = self._client.send_goal_async(goal, feedback_callback=feedback,
+                                                    goal_uuid=goal_id)
+                sent_at = now
+                resends += 1
+        if not handle.accepted:
+            raise NoServiceError(f"{topics.EXECUTE_JUMP_ACTION} rejected the goal")
+        return handle
+
+    def _recovered_handle(self, goal_id: Any, send: Any | None) -> Any:
+        """A client goal handle for an accepted goal whose response (the future ``send``;
+        None when a refused copy was answered instead) was lost. rclpy has no public way
+        to adopt a goal: the handle is registered as rclpy's own response handler would,
+        and the pending request is dropped, so a response that does come after all is
+        ignored (rclpy warns) instead of raising "Two goals were accepted with the same
+        ID"."""
         response = ExecuteJump.Impl.SendGoalService.Response()
         response.accepted = True
         handle = ClientGoalHandle(self._client, goal_id, response)
-        self._client._remove_pending_goal_request(send)
+        if send is not None:
+            self._client._remove_pending_goal_request(send)
         self._client._goal_handles[bytes(goal_id.uuid)] = weakref.ref(handle)
         self._recovered = handle  # the client keeps only a weak reference
         return handle

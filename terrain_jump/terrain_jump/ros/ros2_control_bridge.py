@@ -43,6 +43,7 @@ from typing import Any, ClassVar, NoReturn
 import rclpy
 from rcl_interfaces.msg import Log
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -72,6 +73,11 @@ __all__ = ["Ros2ControlBridge", "trajectory_message"]
 
 _NAMES = itertools.count()
 _POLL_S = 0.01
+#: [s] At most this long the plugin, going away, waits for the controller to acknowledge
+#: what it last sent (reliable QoS): a stop published just before the node is destroyed
+#: is otherwise lost with it. A matched reader of a dead process (until its DDS lease
+#: ends) never acknowledges, hence the bound.
+CLOSE_ACK_TIMEOUT_S = 0.5
 # A trajectory and a stop are sent reliably, as JTC subscribes (SystemDefaultsQoS).
 _COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE,
@@ -257,7 +263,10 @@ class Ros2ControlBridge(HardwarePlugin):
         node, self._node = self._node, None
         context, self._context = self._context, None
         thread, self._thread = self._thread, None
+        publisher = self._publisher
         self._publisher = self._action_client = self._goal_handle = None
+        if publisher is not None:
+            publisher.wait_for_all_acked(Duration(seconds=CLOSE_ACK_TIMEOUT_S))
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
