@@ -19,7 +19,7 @@ from terrain_jump.planning.request import NODES_PER_PHASE_RANGE
 
 
 def add_parser(subparsers: Any) -> None:
-    """Register ``bench plan``, ``bench observe`` and ``bench stream``."""
+    """Register ``bench plan``, ``bench observe``, ``bench stream`` and ``bench nodes``."""
     bench = subparsers.add_parser(
         "bench", help="benchmarks (planner speed and objectives)",
         description="Benchmarks. Times are medians over repeats on this machine; compare "
@@ -98,9 +98,74 @@ def add_parser(subparsers: Any) -> None:
                         "the top of the reachable range for its longest plan")
     stream.add_argument("--json", action="store_true", help="print one JSON object")
     stream.set_defaults(func=run_bench_stream)
+    nodes = sub.add_parser(
+        "nodes", help="CPU seconds per jump of each node process of a launch profile",
+        description="Starts a launch profile as `terrain-jump launch` does, runs `terrain-jump "
+        "jump` a few times and reads each node process's CPU time (user + system, all "
+        "threads) around every jump: what each node costs the cores a real-time jump shares. "
+        "With --compare TREE another checkout (set up with `make setup`) runs the same jumps "
+        "in alternating rounds; medians per jump and their ratio. Linux only.",
+        epilog="example: git worktree add /tmp/old HEAD~3 && make -C /tmp/old setup && "
+        "terrain-jump bench nodes --compare /tmp/old")
+    nodes.add_argument("--profile", default="sim-copley-serial", metavar="NAME",
+                       help="launch profile (default sim-copley-serial; see `terrain-jump "
+                       "launch --help`)")
+    nodes.add_argument("--jumps", type=int_in_range(1, 100), default=3, metavar="N",
+                       help="jumps per round and tree (default 3)")
+    nodes.add_argument("--rounds", type=int_in_range(1, 20), default=2, metavar="R",
+                       help="rounds; with --compare the trees alternate (default 2)")
+    nodes.add_argument("--height", type=positive_float, default=0.06, metavar="METRES",
+                       help="target apex height of every jump [m] (default 0.06)")
+    nodes.add_argument("--terrain", default="poppy_seeds", metavar="NAME",
+                       help="terrain of the jumps (default poppy_seeds)")
+    nodes.add_argument("--compare", type=Path, default=None, metavar="TREE",
+                       help="another checkout's source root, run side by side")
+    nodes.add_argument("--domain-id", type=int_in_range(0, 232), default=None, metavar="ID",
+                       help="ROS_DOMAIN_ID of the runs (default: $ROS_DOMAIN_ID, else one "
+                       "of this process's own)")
+    nodes.add_argument("--json", action="store_true", help="print one JSON object")
+    nodes.set_defaults(func=run_bench_nodes)
     bench.set_defaults(func=lambda args: report_error(
         "terrain-jump bench",
-        "give a BENCHMARK: plan, observe or stream (`terrain-jump bench --help`)"))
+        "give a BENCHMARK: plan, observe, stream or nodes (`terrain-jump bench --help`)"))
+
+
+def run_bench_nodes(args: argparse.Namespace) -> int:
+    """Run the node CPU benchmark (exit 1 when a jump failed)."""
+    from terrain_jump.resources import source_checkout
+    from terrain_jump.suite import node_cpu
+    from terrain_jump.suite.profiles import ProfileError, get_profile
+
+    where = "terrain-jump bench nodes"
+    try:
+        get_profile(args.profile)
+    except ProfileError as exc:
+        return report_error(where, str(exc))
+    if args.compare is not None and not args.compare.is_dir():
+        return report_error(where, f"--compare: {str(args.compare)!r} is not a directory")
+    tree = source_checkout()
+    if tree is None:
+        return report_error(where, "runs from a source checkout (its .venv and ros2_ws)")
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    try:
+        runs = node_cpu.run_node_cpu(
+            tree=tree, compare=args.compare.resolve() if args.compare else None,
+            profile=args.profile, jumps=args.jumps, rounds=args.rounds,
+            domain=args.domain_id if args.domain_id is not None else node_cpu.default_domain(),
+            jump_args=("--height", str(args.height), "--terrain", args.terrain),
+            progress=progress)
+    except node_cpu.NodeCpuError as exc:
+        return report_error(where, str(exc), EXIT_FAILED)
+    if args.json:
+        print(json.dumps([{"tree": str(r.tree), "cpu_s": r.cpu_s, "wall_s": r.wall_s,
+                           "succeeded": r.succeeded, "failed": r.failed} for r in runs],
+                         indent=1))
+    else:
+        print(node_cpu.format_node_cpu(runs, args.profile))
+    return EXIT_FAILED if any(r.failed for r in runs) else 0
 
 
 def _run_comparison(args: argparse.Namespace, terrains: list[str],
