@@ -106,6 +106,16 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / _TICKS_PER_S
 
 
+def _why_failed(jump: subprocess.CompletedProcess[str]) -> str:
+    """The failed jump's message (its --json summary), else its last line of output."""
+    try:
+        message = str(json.loads(jump.stdout)["message"])
+    except (ValueError, KeyError, TypeError):
+        lines = (jump.stdout + jump.stderr).strip().splitlines()
+        message = lines[-1] if lines else f"exit code {jump.returncode}, no output"
+    return message[:300]
+
+
 def _run_tree(tree: Path, profile: str, jumps: int, jump_args: Sequence[str], domain: int,
               into: TreeRun, progress: Callable[[str], None]) -> None:
     """Start ``profile`` from ``tree``, run its jumps, stop it; results go into ``into``."""
@@ -145,8 +155,7 @@ def _run_tree(tree: Path, profile: str, jumps: int, jump_args: Sequence[str], do
                 if ok:
                     into.succeeded += 1
                 else:
-                    tail = (jump.stdout + jump.stderr).strip().splitlines()[-1:] or ["?"]
-                    into.failed.append(tail[0][:300])
+                    into.failed.append(_why_failed(jump))
                 progress(f"  {tree}: jump {k + 1}/{jumps} {'ok' if ok else 'FAILED'} "
                          f"({wall:.1f} s)")
         finally:

@@ -74,3 +74,17 @@ def test_the_table_gives_medians_per_node_and_the_ratio_of_the_two_trees() -> No
     assert table[-3].split()[-2:] == ["9.0", "9.0"]  # wall per jump
     assert table[-2].split()[-2:] == ["3/3", "2/3"]
     assert table[-1] == "failed (/src/old): timed out"
+
+
+@pytest.mark.parametrize(("stdout", "stderr", "expected"), [
+    ('{"success": false, "message": "read failed: no reply"}', "[jump] 30 %",
+     "read failed: no reply"),
+    ("", "[jump] asking\nno /plan_jump service", "no /plan_jump service"),
+    ("", "", "exit code 1, no output"),
+])
+def test_a_failed_jump_is_reported_by_its_message(stdout: str, stderr: str,
+                                                  expected: str) -> None:
+    import subprocess
+
+    jump = subprocess.CompletedProcess(["terrain-jump", "jump"], 1, stdout, stderr)
+    assert node_cpu._why_failed(jump) == expected
