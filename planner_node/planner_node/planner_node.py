@@ -4,8 +4,9 @@ Thin rclpy glue around ``terrain_jump.planning.service.PlanningService`` (the
 core planner; no physics or optimisation here).
 
 Threading: the /plan_jump callback runs in a ReentrantCallbackGroup on a
-MultiThreadedExecutor, so a solve (up to its time limit, seconds) never blocks
-the node's parameter services or anything else it serves. Every request is
+multi-threaded executor (``terrain_jump.ros.executors``), so a solve (up to its
+time limit, seconds) never blocks the node's parameter services or anything
+else it serves. Every request is
 answered: the service's queue is deep (ros/qos.py: plan_jump_qos), a request is
 validated first (a malformed one gets its own error, also during a solve), and
 the core planner solving one problem at a time, a valid request that arrives

@@ -3,7 +3,7 @@
 A server process (this file run as a script: ``python test_ros_comms.py
 --serve SUFFIX``) offers ``terrain_msgs/srv/PlanJump`` with a trivial handler
 and ``terrain_msgs/action/ExecuteJump`` (ActionServer with a
-ReentrantCallbackGroup on a MultiThreadedExecutor) that streams feedback and
+ReentrantCallbackGroup on the suite's multi-threaded executor) that streams feedback and
 honours a cancel. The tests are the clients, in their own rclpy Context
 (conftest.py: this run's ROS_DOMAIN_ID, discovery limited to localhost). A
 second pair of tests runs server and client nodes in one process, each node
