@@ -14,6 +14,7 @@ Exports:
   ``plan_from_message()`` (a decoded JumpPlan back to a ``Plan``);
 * ``errors``: ``BagError`` and its subclasses;
 * ``bench``: ``bench_recording()`` (messages/s and headroom over a jump's stream);
+* ``playback``: ``DEFAULT_DISCOVERY_WAIT_S`` (a replay's wait before its first message);
 * ``recorder``: ``JumpRecorder`` (the observer's: pre-roll ring buffer, one bag per
   jump, write errors kept rather than raised).
 

@@ -24,6 +24,7 @@ import sys
 from typing import Any
 
 from terrain_jump.bags.errors import BagError
+from terrain_jump.bags.playback import DEFAULT_DISCOVERY_WAIT_S
 from terrain_jump.bags.reader import bag_info, format_info
 from terrain_jump.bags.repair import repair_bag
 from terrain_jump.cli.args import positive_float, positive_float_at_most
@@ -34,8 +35,6 @@ PROG = "terrain-jump bag"
 DEFAULT_CLOCK_RATE_HZ = 40.0
 #: Beyond this a /clock stream only loads the graph (ros2_control runs at 1 kHz).
 MAX_CLOCK_RATE_HZ = 10_000.0
-# [s] the wait for subscribers to match before the first message (ros/player.py's default)
-DEFAULT_PLAY_DELAY_S = 1.0
 
 
 def add_parser(subparsers: Any) -> None:
@@ -72,12 +71,12 @@ def add_parser(subparsers: Any) -> None:
     play.add_argument("--loop", action="store_true", help="play again and again")
     play.add_argument("--start-offset", type=non_negative_float, default=0.0, metavar="S",
                       help="skip the bag's first S seconds")
-    play.add_argument("--delay", type=non_negative_float, default=DEFAULT_PLAY_DELAY_S,
+    play.add_argument("--delay", type=non_negative_float, default=DEFAULT_DISCOVERY_WAIT_S,
                       metavar="S",
                       help="wait S seconds after advertising the topics before the first "
                       "message (as ros2 bag play --delay), so that subscribers match: "
                       "volatile topics lose what is published before (default "
-                      f"{DEFAULT_PLAY_DELAY_S:g})")
+                      f"{DEFAULT_DISCOVERY_WAIT_S:g})")
     play.add_argument("--clock", type=positive_float_at_most(MAX_CLOCK_RATE_HZ, "Hz"),
                       nargs="?", const=DEFAULT_CLOCK_RATE_HZ, default=0.0, metavar="HZ",
                       help="also publish rosgraph_msgs/Clock on /clock at HZ (default "

@@ -36,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from terrain_jump.bags.errors import BagError, MissingTopicError
+from terrain_jump.bags.playback import DEFAULT_DISCOVERY_WAIT_S
 from terrain_jump.bags.reader import bag_info, read_messages
 from terrain_jump.ros.clients import domain_id
 
@@ -143,7 +144,7 @@ class _ClockPublisher:
 def play_bag(bag: str | Path, *, rate: float = 1.0, topic_names: Sequence[str] | None = None,
              start_offset_s: float = 0.0, loop: bool = False,
              should_stop: Callable[[], bool] = lambda: False,
-             discovery_wait_s: float = 1.0, domain: int | None = None,
+             discovery_wait_s: float = DEFAULT_DISCOVERY_WAIT_S, domain: int | None = None,
              clock_rate_hz: float = 0.0) -> PlayResult:
     """Republish ``bag`` (see the module). BagError for a bag that cannot be read or a
     topic that is not in it; returns when the bag (each loop) is played or on

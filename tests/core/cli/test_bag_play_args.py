@@ -48,10 +48,11 @@ def test_clock_takes_an_optional_rate_as_ros2_bag_play() -> None:
 
 
 def test_the_delay_before_playing_has_a_default_and_takes_seconds() -> None:
-    from terrain_jump.cli.bag import DEFAULT_PLAY_DELAY_S
+    from terrain_jump.bags.playback import DEFAULT_DISCOVERY_WAIT_S
     from terrain_jump.cli.main import build_parser
 
     parser = build_parser()
-    assert parser.parse_args(["bag", "play", "b"]).delay == DEFAULT_PLAY_DELAY_S == 1.0
+    # the flag's default is the player's (one constant for both, ROS-free)
+    assert parser.parse_args(["bag", "play", "b"]).delay == DEFAULT_DISCOVERY_WAIT_S == 1.0
     assert parser.parse_args(["bag", "play", "b", "--delay", "2.5"]).delay == 2.5
     assert parser.parse_args(["bag", "play", "b", "--delay", "0"]).delay == 0.0
