@@ -57,6 +57,7 @@ from terrain_jump.planning.request import (
     check_target,
     check_time_limit,
 )
+from terrain_jump.simulation.plant import landings_after
 from terrain_jump.simulation.simulator import (
     MAX_REST_WAIT_S,
     RunPrefix,
@@ -511,8 +512,7 @@ def _landing_figures(params: ModelParams, sim: SimulationResult, apex_s: float
     limits = params.limits
     stroke = np.abs(sim.state("z_m") - sim.state("z_r"))[after]
     rod_foot = (sim.state("z_r") - sim.state("z_f"))[after]
-    landings = sum(1 for e in sim.events if e.name == "landing" and e.time_s > apex_s)
-    return (landings,
+    return (landings_after(sim.events, apex_s),
             float(np.max(np.abs(sim.motor_force_n[after]))) / limits.max_motor_force_n,
             float(np.max(stroke)) / limits.max_actuator_stroke_m,
             limits.min_rod_foot_distance_m / max(float(np.min(rod_foot)), 1e-12))

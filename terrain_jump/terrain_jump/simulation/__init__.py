@@ -32,6 +32,7 @@ from terrain_jump.simulation.plant import (
     SimulationError,
     SimulationEvent,
     clear_integrator_cache,
+    landings_after,
 )
 from terrain_jump.simulation.simulator import SimulationResult, simulate
 
@@ -48,6 +49,7 @@ __all__ = [
     "SimulationResult",
     "apply_scale_factors",
     "clear_integrator_cache",
+    "landings_after",
     "load_mismatch",
     "simulate",
 ]

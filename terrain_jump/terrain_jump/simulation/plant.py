@@ -56,7 +56,7 @@ the whole-command run to ~0.1 um in hop height and ~1 us in event times
 from __future__ import annotations
 
 import math
-from collections.abc import Collection
+from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, NamedTuple
@@ -124,6 +124,12 @@ class SimulationEvent:
     name: str
     phase_before: str
     phase_after: str
+
+
+def landings_after(events: Iterable[SimulationEvent], time_s: float) -> int:
+    """How many ``landing`` events come after ``time_s`` (after the apex: touchdowns of
+    the jump's landing, 1 when it does not bounce)."""
+    return sum(1 for e in events if e.name == "landing" and e.time_s > time_s)
 
 
 @dataclass(frozen=True)

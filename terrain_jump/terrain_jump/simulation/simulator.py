@@ -30,6 +30,7 @@ from terrain_jump.simulation.plant import (
     Plant,
     PlantStep,
     SimulationEvent,
+    landings_after,
     sample_forces,
 )
 from terrain_jump.simulation.settling import LinearSettling, driven_motion, linear_settling
@@ -386,9 +387,7 @@ def _simulate_to_rest(
 
 def _landings_after_apex(plant: Plant) -> int:
     apex = plant.apex_time_s
-    if apex is None:
-        return 0
-    return sum(1 for e in plant.events if e.name == "landing" and e.time_s > apex)
+    return 0 if apex is None else landings_after(plant.events, apex)
 
 
 @dataclass

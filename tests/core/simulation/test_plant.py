@@ -369,3 +369,18 @@ def test_long_advances_in_small_windows_jump_as_in_the_widest(
         assert min(windows) <= 8, windows
     else:
         assert plant_module.WINDOW_INTERVALS in windows, windows
+
+
+def test_landings_after_counts_the_touchdowns_after_a_time_only() -> None:
+    from terrain_jump.simulation import SimulationEvent, landings_after
+
+    def event(t: float, name: str) -> SimulationEvent:
+        return SimulationEvent(t, name, "flight", "stance")
+
+    events = [event(0.10, "liftoff"), event(0.12, "landing"),  # a hop before the apex
+              event(0.30, "liftoff"), event(0.35, "apex"), event(0.40, "landing"),
+              event(0.45, "liftoff"), event(0.47, "landing"), event(0.50, "foot_stopped")]
+    assert landings_after(events, 0.35) == 2  # the landing and one bounce
+    assert landings_after(events, 0.47) == 0  # strictly after
+    assert landings_after(events, 0.0) == 3
+    assert landings_after([], 0.0) == 0
