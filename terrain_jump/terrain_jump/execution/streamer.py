@@ -44,7 +44,10 @@ StatesCallback = Callable[[list[ActuatorState]], None]
 POLLS_PER_LEAD_TIME = 8
 MIN_POLL_PERIOD_S = 0.001
 MAX_POLL_PERIOD_S = 0.020
-# States are handed on in batches of this many (recording, not control).
+# States are handed on in batches of this many (recording, not control); the motion's
+# first state goes at once: it names the plan for whoever reads /actuator_state (a rig
+# simulator's camera waits for it to label its frames; half a second of states first
+# left the camera's first second unlabelled on a loaded machine).
 STATE_BATCH = 25
 # After the last point is sent, the drive must report the end within its buffered time
 # plus this much.
@@ -70,6 +73,7 @@ class _Run:
         self.dry = False
         self.lateness: list[float] = []
         self.states: list[ActuatorState] = []
+        self.states_handed_on = 0
         self.motion_start = 0.0
         self.last_accepted = 0
 
@@ -202,7 +206,9 @@ class Streamer:
         if state.fault:  # a latched drive fault (an underrun on a Copley drive, say)
             return f"the drive reports a fault: {state.fault}"
         run.states.append(state)
-        if self.on_states is not None and len(run.states) >= STATE_BATCH:
+        if self.on_states is not None and (len(run.states) >= STATE_BATCH
+                                           or run.states_handed_on == 0):
+            run.states_handed_on += len(run.states)
             self.on_states(run.states)
             run.states = []
         if self.on_feedback is not None:
@@ -223,6 +229,7 @@ class Streamer:
 
     def _flush(self, run: _Run) -> None:
         if self.on_states is not None and run.states:
+            run.states_handed_on += len(run.states)
             self.on_states(run.states)
             run.states = []
 

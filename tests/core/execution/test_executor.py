@@ -18,6 +18,7 @@ from terrain_jump.execution import (
     PlanRejectedError,
 )
 from terrain_jump.execution.schedule import build_segments
+from terrain_jump.execution.streamer import STATE_BATCH
 from terrain_jump.hardware.component import HardwareComponent
 from terrain_jump.hardware.interface import (
     ActuatorState,
@@ -76,6 +77,10 @@ def test_a_jump_runs_to_its_end_on_loopback(request: pytest.FixtureRequest) -> N
     progress = [f.progress for f in feedback]
     assert progress == sorted(progress) and progress[-1] == 1.0
     assert sum(len(b) for b in states) == len(feedback)  # one state per pass, all handed on
+    # the motion's first state goes on at once (it names the plan on /actuator_state), the
+    # rest in batches
+    assert len(states[0]) == 1 and len(states) >= 2
+    assert all(len(b) <= STATE_BATCH for b in states)
     end = loopback.read().state
     assert end is not None and not end.in_motion
     assert end.position_m == pytest.approx(expected[-1].position_m)
