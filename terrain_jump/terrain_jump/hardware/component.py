@@ -52,9 +52,9 @@ from terrain_jump.hardware.registry import PluginLoadError, UnknownPluginError, 
 from terrain_jump.parameter_spec import ParameterDefault
 from terrain_jump.params import ModelParams
 
-#: Plugin calls the watchdog leaves alone: the lifecycle transitions (no motion).
-_UNWATCHED_CALLS = frozenset({"on_configure", "on_activate", "on_deactivate", "on_cleanup",
-                              "on_shutdown", "on_error"})
+#: Plugin calls the watchdog leaves alone: the lifecycle transitions (no motion), i.e.
+#: the plugin API's ``on_*`` methods, read off the API so that a new one cannot be missed.
+_UNWATCHED_CALLS = frozenset(name for name in vars(HardwarePlugin) if name.startswith("on_"))
 T = TypeVar("T")
 R = TypeVar("R", bound=Result)
 

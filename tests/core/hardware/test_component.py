@@ -298,3 +298,11 @@ def test_shutdown_from_active_finalizes_and_refuses_everything_after() -> None:
     assert component.activate().status is CallbackReturn.FAILURE
     assert component.read().status is ReturnType.ERROR
     assert component.shutdown().status is CallbackReturn.FAILURE
+
+
+def test_the_watchdog_leaves_exactly_the_lifecycle_transitions_alone() -> None:
+    """Read off the plugin API (its on_* methods): these six, and no motion call."""
+    from terrain_jump.hardware.component import _UNWATCHED_CALLS
+
+    assert _UNWATCHED_CALLS == {"on_configure", "on_activate", "on_deactivate", "on_cleanup",
+                                "on_shutdown", "on_error"}
