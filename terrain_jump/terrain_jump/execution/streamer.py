@@ -17,7 +17,9 @@ when it was never delivered (the motion stopped first).
 
 Any status but OK from the plugin (ERROR, or DEACTIVATE: the drive asks to be
 deactivated), a stalled call (the component's watchdog) or the cancel event ends the
-loop with an emergency stop.
+loop with an emergency stop. The message of a stream that ends early also names the
+slowest plugin call of its loop and how late the host woke at worst: a slow drive or
+link shows as a slow call, a starved host as lateness with quick calls.
 
 A drive that consumes points as fast as they arrive holds none: its minimum fill is
 0 and the loop does not wait between passes while the drive keeps up.
@@ -29,6 +31,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 import numpy as np
 
@@ -38,6 +41,7 @@ from terrain_jump.hardware.interface import ActuatorState, BufferStatus, Segment
 
 FeedbackCallback = Callable[[Feedback], None]
 StatesCallback = Callable[[list[ActuatorState]], None]
+_T = TypeVar("_T")
 
 # The loop wakes this many times per buffer lead time: a full 32 x 2 ms buffer (64 ms)
 # is topped up every 8 ms, so the host may wake ~50 ms late before the drive runs dry.
@@ -76,6 +80,9 @@ class _Run:
         self.states_handed_on = 0
         self.motion_start = 0.0
         self.last_accepted = 0
+        self.slowest_call = ""  # the loop's slowest plugin call: name, duration, when
+        self.slowest_s = 0.0
+        self.slowest_at_s = 0.0
 
 
 class Streamer:
@@ -135,7 +142,7 @@ class Streamer:
                                   schedule, plan_id)
             if c.stalled:
                 return self._stop(run, *self._fault(""), schedule, plan_id)
-            status = c.buffer_status()
+            status = self._timed(run, "buffer_status", c.buffer_status)
             if run.sent < total:
                 run.min_fill = status.fill if run.min_fill is None else min(run.min_fill,
                                                                             status.fill)
@@ -143,7 +150,7 @@ class Streamer:
             if error:
                 return self._stop(run, *error, schedule, plan_id)
             if run.sent == total and not ended:
-                result = c.end_motion()
+                result = self._timed(run, "end_motion", c.end_motion)
                 if not result.ok:
                     return self._stop(run, ExecutionStatus.PLUGIN_ERROR,
                                       f"end_motion failed: {result.message}", schedule, plan_id)
@@ -152,7 +159,8 @@ class Streamer:
                 end_by = time.monotonic() + run.depth * schedule.segment_duration_s + END_GRACE_S
             # a second status only when something changed since the first (a serial
             # drive pays a round trip per query)
-            after = c.buffer_status() if run.last_accepted or ended else status
+            after = (self._timed(run, "buffer_status", c.buffer_status)
+                     if run.last_accepted or ended else status)
             problem = self._observe(run, after, total)
             if problem:
                 return self._stop(run, *self._fault(problem), schedule, plan_id)
@@ -186,7 +194,7 @@ class Streamer:
         if run.sent >= len(run.segments) or free <= 0:
             return None
         batch = run.segments[run.sent:run.sent + free]
-        result = self.component.write(batch)
+        result = self._timed(run, "write", lambda: self.component.write(batch))
         if not result.ok:  # ERROR, or DEACTIVATE: the drive asks to stop
             return self._fault(f"write failed ({result.status.value}): {result.message}")
         if run.dry and run.motion_start:
@@ -197,7 +205,7 @@ class Streamer:
 
     def _observe(self, run: _Run, status: BufferStatus, total: int) -> str:
         """Read the drive's state; hand on states and feedback. Why the read failed, or ""."""
-        read = self.component.read()
+        read = self._timed(run, "read", self.component.read)
         if not read.ok:
             return f"read failed ({read.status.value}): {read.message}"
         if read.state is None:
@@ -218,6 +226,18 @@ class Streamer:
                 commanded_position_m=state.commanded_position_m,
                 measured_position_m=state.position_m, segments_sent=run.sent))
         return ""
+
+    @staticmethod
+    def _timed(run: _Run, name: str, call: Callable[[], _T]) -> _T:
+        """``call()``, remembered in ``run`` when it is the slowest plugin call so far."""
+        start = time.monotonic()
+        try:
+            return call()
+        finally:
+            took = time.monotonic() - start
+            if run.motion_start and took > run.slowest_s:  # the loop's, not the pre-fill's
+                run.slowest_call, run.slowest_s = name, took
+                run.slowest_at_s = start - run.motion_start if run.motion_start else 0.0
 
     def _fault(self, message: str) -> tuple[ExecutionStatus, str]:
         """A stalled component is the watchdog's doing; anything else a plugin error."""
@@ -264,5 +284,10 @@ class Streamer:
         stop = self.component.emergency_stop(f"{status.value}: {message}")
         if not stop.ok:
             message += f"; the emergency stop reported: {stop.message}"
+        if status is not ExecutionStatus.CANCELED and run.slowest_call:
+            late_s = max(run.lateness, default=0.0)
+            message += (f" [slowest plugin call: {run.slowest_call} {run.slowest_s * 1e3:.0f} ms "
+                        f"at t = {run.slowest_at_s:.3f} s; host loop up to "
+                        f"{late_s * 1e3:.0f} ms late]")
         self._flush(run)
         return self._result(run, status, message, schedule, plan_id)

@@ -131,6 +131,10 @@ def test_a_stalled_plugin_is_stopped_by_the_watchdog(request: pytest.FixtureRequ
     result = executor.execute(short_plan(model()))
     assert result.status is ExecutionStatus.WATCHDOG
     assert "watchdog" in result.message and "write" in result.message
+    # the message names the loop's slowest call: the stalled write, held until the stop
+    slowest = re.search(r"\[slowest plugin call: write (\d+) ms at t = \d+\.\d{3} s; host "
+                        r"loop up to \d+ ms late\]", result.message)
+    assert slowest is not None and int(slowest.group(1)) >= 400, result.message
     assert c.stats()["emergency_stop"].count >= 1 and result.missed_segments > 0
     assert c.state is LifecycleState.ACTIVE and not c.stalled
     plugin = c.plugin
@@ -167,6 +171,7 @@ def test_cancel_mid_jump_ends_in_a_safe_state(loopback: HardwareComponent) -> No
     result = executor.execute(short_plan(model(), landing_s=0.5), cancel=cancel,
                               on_feedback=on_feedback)
     assert result.status is ExecutionStatus.CANCELED and "cancel" in result.message
+    assert "slowest plugin call" not in result.message  # a cancel is no fault to explain
     assert 0 < result.segments_sent < result.segments_total and result.missed_segments > 0
     state = loopback.read().state
     assert state is not None and not state.in_motion
