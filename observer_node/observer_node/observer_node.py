@@ -77,6 +77,9 @@ NODE_NAME = "observer_node"
 DEFAULT_BAG_DIR = "~/terrain_jump_bags"
 #: How long the end of a jump waits for the executor's result at most [s].
 RESULT_WAIT_S = 2.0
+#: The result is asked for again this often until it comes [s]: get_result is
+#: idempotent, and a request or its response can be lost to DDS discovery.
+RESULT_ASK_AGAIN_S = 0.5
 #: Plans remembered by id (for the bag's name and metadata).
 PLANS_KEPT = 20
 #: Frames' heights kept for the image path (a minute at 1000 frames/s).
@@ -121,6 +124,8 @@ class _Jump:
     last_time_s: dict[str, float] = field(default_factory=dict)
     result: Any = None  # ExecuteJump.Result
     result_done: bool = False
+    result_asked_at: float | None = None  # time.monotonic() of the latest get_result
+    result_goal_id: Any = None  # the goal's unique_identifier_msgs/UUID, to ask again
     track_t: list[np.ndarray] = field(default_factory=list)
     track_h: list[np.ndarray] = field(default_factory=list)
     created_unix_s: float = field(default_factory=time.time)
@@ -337,15 +342,21 @@ class ObserverNode(SuiteNode):
             self.get_logger().info(f"jump {jump.plan_id}: recording {jump.bag}")
 
     def _ask_result(self, jump: _Jump, goal_id: Any) -> None:
+        """Ask the executor for the ended goal's result (again, when asked before and
+        nothing came: the first answer to arrive is kept)."""
         if not self._result_client.service_is_ready():
             jump.result_done = True
             return
         request = ExecuteJump.Impl.GetResultService.Request()
         request.goal_id = goal_id
+        jump.result_goal_id = goal_id
+        jump.result_asked_at = time.monotonic()
 
         def done(future: Any) -> None:
             response = future.result() if not future.cancelled() else None
             with self._lock:
+                if jump.result_done:
+                    return  # an answer to an earlier request came first
                 jump.result = None if response is None else response.result
                 jump.result_done = True
 
@@ -362,6 +373,9 @@ class ObserverNode(SuiteNode):
                 waited = now - jump.ended_at
                 if waited >= linger and (jump.result_done or waited >= linger + RESULT_WAIT_S):
                     self._finish("the goal ended")
+                elif (not jump.result_done and jump.result_asked_at is not None
+                      and now - jump.result_asked_at >= RESULT_ASK_AGAIN_S):
+                    self._ask_result(jump, jump.result_goal_id)
             elif (jump.plan_id and now - jump.last_message
                   >= float(self.get_parameter("idle_timeout_s").value)):
                 self._finish("no message of the plan for idle_timeout_s (goal end not seen)")

@@ -194,6 +194,33 @@ def test_a_sim_jump_is_recorded_end_to_end_with_its_apex(bench: Any, plan: Plan,
     assert b.bags and Path(b.bags[0]) != bag
 
 
+def test_a_lost_result_request_is_asked_again_and_the_bag_holds_the_result(
+        bench: Any, plan: Plan, tmp_path: Path) -> None:
+    """The observer's first get_result request never reaches the executor (lost to DDS
+    discovery, as a request can be): it asks again (observer_node.RESULT_ASK_AGAIN_S),
+    and the jump's bag still holds the executor's result."""
+    from rclpy.task import Future
+
+    b = bench(tmp_path / "bags")
+    client = b.observer._result_client
+    real_call = client.call_async
+    calls: list[Any] = []
+
+    def call_async(request: Any) -> Any:
+        calls.append(request)
+        return Future() if len(calls) == 1 else real_call(request)  # the first is lost
+
+    client.call_async = call_async
+    out = b.jump(plan)
+    assert out.success, out.result.message
+    assert len(b.bags) == 1, "no bag announced on /jump_bag"
+    assert len(calls) >= 2 and calls[0].goal_id == calls[1].goal_id
+    results = [m.message for m in read_messages(Path(b.bags[0]))
+               if m.topic == topics.EXECUTE_JUMP_RESULT_TOPIC]
+    assert len(results) == 1 and results[0].plan_id == plan.id
+    assert results[0].status == "succeeded"
+
+
 def test_a_bag_dir_that_cannot_be_written_is_reported_and_observing_goes_on(
         bench: Any, plan: Plan) -> None:
     # /sys refuses new directories even to root (chmod would not stop root).
