@@ -17,6 +17,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
@@ -156,7 +157,13 @@ def test_a_jump_on_the_sim_rig_is_streamed_to_rest_and_recorded(
     mine = [b for b in r.batches if b.plan_id == plan.id]
     assert mine and sum(len(b.time) for b in mine) > 100
     assert all(len(b.time) == len(b.actuator_position) == len(b.z_d) for b in mine)
-    assert max(max(b.z_d) for b in mine) == pytest.approx(max(plan.z_d), abs=2e-3)
+    # Each recorded command is the plan's at its time (not the sampled peak: with the sim
+    # running as fast as it can, the loop's reads can step over the peak of z_d).
+    t = np.concatenate([np.asarray(b.time, dtype=float) for b in mine])
+    z_d = np.concatenate([np.asarray(b.z_d, dtype=float) for b in mine])
+    expected, _, _ = plan.command().evaluate(t)
+    assert np.max(np.abs(z_d - expected)) < 5e-5, np.max(np.abs(z_d - expected))  # 3 um seen
+    assert np.ptp(t) > 0.5 * plan.command().end_time_s  # over most of the command
 
 
 def test_dry_run_checks_and_moves_nothing(rig: Any, plans: dict[str, Plan]) -> None:
