@@ -343,14 +343,15 @@ class ObserverNode(SuiteNode):
 
     def _ask_result(self, jump: _Jump, goal_id: Any) -> None:
         """Ask the executor for the ended goal's result (again, when asked before and
-        nothing came: the first answer to arrive is kept)."""
+        nothing came: the first answer to arrive is kept). A service that does not look
+        ready is asked at the next try: the graph can blink under load, and giving up at
+        once left bags without the result; the jump's end waits RESULT_WAIT_S at most."""
+        jump.result_goal_id = goal_id
+        jump.result_asked_at = time.monotonic()
         if not self._result_client.service_is_ready():
-            jump.result_done = True
             return
         request = ExecuteJump.Impl.GetResultService.Request()
         request.goal_id = goal_id
-        jump.result_goal_id = goal_id
-        jump.result_asked_at = time.monotonic()
 
         def done(future: Any) -> None:
             response = future.result() if not future.cancelled() else None

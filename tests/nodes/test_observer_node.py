@@ -194,27 +194,39 @@ def test_a_sim_jump_is_recorded_end_to_end_with_its_apex(bench: Any, plan: Plan,
     assert b.bags and Path(b.bags[0]) != bag
 
 
-def test_a_lost_result_request_is_asked_again_and_the_bag_holds_the_result(
-        bench: Any, plan: Plan, tmp_path: Path) -> None:
+@pytest.mark.parametrize("first_try", ["lost", "service not ready"])
+def test_a_result_request_that_fails_is_asked_again_and_the_bag_holds_the_result(
+        bench: Any, plan: Plan, tmp_path: Path, first_try: str) -> None:
     """The observer's first get_result request never reaches the executor (lost to DDS
-    discovery, as a request can be): it asks again (observer_node.RESULT_ASK_AGAIN_S),
+    discovery, as a request can be), or the service does not look ready at the goal's
+    end (the graph blinks under load): it asks again (observer_node.RESULT_ASK_AGAIN_S),
     and the jump's bag still holds the executor's result."""
     from rclpy.task import Future
 
     b = bench(tmp_path / "bags")
     client = b.observer._result_client
-    real_call = client.call_async
+    real_call, real_ready = client.call_async, client.service_is_ready
     calls: list[Any] = []
+    readiness: list[bool] = []
 
     def call_async(request: Any) -> Any:
         calls.append(request)
-        return Future() if len(calls) == 1 else real_call(request)  # the first is lost
+        lost = first_try == "lost" and len(calls) == 1
+        return Future() if lost else real_call(request)
+
+    def service_is_ready() -> bool:
+        readiness.append(first_try != "service not ready" or len(readiness) > 0)
+        return readiness[-1] and real_ready()
 
     client.call_async = call_async
+    client.service_is_ready = service_is_ready
     out = b.jump(plan)
     assert out.success, out.result.message
     assert len(b.bags) == 1, "no bag announced on /jump_bag"
-    assert len(calls) >= 2 and calls[0].goal_id == calls[1].goal_id
+    if first_try == "lost":
+        assert len(calls) >= 2 and calls[0].goal_id == calls[1].goal_id
+    else:
+        assert readiness[0] is False and len(readiness) >= 2 and calls
     results = [m.message for m in read_messages(Path(b.bags[0]))
                if m.topic == topics.EXECUTE_JUMP_RESULT_TOPIC]
     assert len(results) == 1 and results[0].plan_id == plan.id
