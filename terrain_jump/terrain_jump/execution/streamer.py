@@ -77,7 +77,7 @@ class _Run:
         self.dry = False
         self.lateness: list[float] = []
         self.states: list[ActuatorState] = []
-        self.states_handed_on = 0
+        self.first_state_handed_on = False
         self.motion_start = 0.0
         self.last_accepted = 0
         self.slowest_call = ""  # the loop's slowest plugin call: name, duration, when
@@ -215,8 +215,8 @@ class Streamer:
             return f"the drive reports a fault: {state.fault}"
         run.states.append(state)
         if self.on_states is not None and (len(run.states) >= STATE_BATCH
-                                           or run.states_handed_on == 0):
-            run.states_handed_on += len(run.states)
+                                           or not run.first_state_handed_on):
+            run.first_state_handed_on = True
             self.on_states(run.states)
             run.states = []
         if self.on_feedback is not None:
@@ -249,7 +249,6 @@ class Streamer:
 
     def _flush(self, run: _Run) -> None:
         if self.on_states is not None and run.states:
-            run.states_handed_on += len(run.states)
             self.on_states(run.states)
             run.states = []
 

@@ -43,8 +43,6 @@ class SuiteMultiThreadedExecutor(MultiThreadedExecutor):
         super().__init__(num_threads, context=context)
         self._queued: dict[int, Task] = {}  # id -> task: in the pool's queue, not started
         self._queued_lock = threading.Lock()
-        #: Handlers handed to the thread pool (for tests and diagnostics).
-        self.submitted = 0
 
     def _run_queued(self, task: Task) -> None:
         with self._queued_lock:
@@ -66,7 +64,6 @@ class SuiteMultiThreadedExecutor(MultiThreadedExecutor):
             if id(handler) in self._queued:
                 return  # yielded again while it waits for a worker: it is queued already
             self._queued[id(handler)] = handler
-        self.submitted += 1
         self._executor.submit(self._run_queued, handler)
         self._futures.append(handler)
         for future in self._futures[:]:  # a copy: the list changes in the loop
